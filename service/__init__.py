@@ -1,0 +1,1 @@
+"""paintfarm service: the product entry points (HTTP API, CLI). Imports workers and tracer."""

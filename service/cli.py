@@ -1,0 +1,146 @@
+"""The `paintfarm` command: render | bench | serve | submit."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError("--size: must be WIDTHxHEIGHT, e.g. 512x512") from None
+    return w, h
+
+
+def _load(args):
+    """The scene with the command line's overrides applied (validated again after them)."""
+    from tracer import SceneError, load_scene, parse_scene
+    try:
+        scene = load_scene(args.scene)
+        data = scene.model_dump(mode="json")
+        r = data["render"]
+        if getattr(args, "spp", None) is not None:
+            r["spp"] = args.spp
+        if getattr(args, "size", None) is not None:
+            r["width"], r["height"] = args.size
+        if getattr(args, "seed", None) is not None:
+            r["seed"] = args.seed
+        return parse_scene(data)
+    except SceneError as err:
+        sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
+
+
+def _workers(n: int | None) -> int:
+    return n if n else (os.cpu_count() or 1)
+
+
+def cmd_render(args) -> None:
+    from tqdm import tqdm
+
+    from tracer import compile_scene, tile_grid, write_image
+    from workers import LocalPool
+    from workers.farm import render_image, warm_pool
+
+    scene = _load(args)
+    if args.pixel is not None:
+        from .replay import replay
+        replay(scene, args.pixel, args.sample or 0)
+        return
+    compiled = compile_scene(scene)
+    for w in compiled.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    pool = LocalPool(_workers(args.workers))
+    try:
+        compile_s = warm_pool(pool, compiled)
+        tiles = tile_grid(compiled.width, compiled.height, args.tile_size)
+        t0 = time.perf_counter()
+        with tqdm(total=len(tiles), unit="tile", desc="render", disable=args.quiet) as bar:
+            film = render_image(compiled, pool, args.tile_size, on_tile=lambda r: bar.update())
+        seconds = time.perf_counter() - t0
+    finally:
+        pool.shutdown()
+    write_image(args.output, film.image(), args.exposure)
+    samples = film.samples
+    print(f"wrote {args.output}: {compiled.width}x{compiled.height}, {compiled.spp} spp, "
+          f"{pool.size} workers")
+    print(f"time {seconds:.2f} s (+{compile_s:.2f} s kernel load), {samples / seconds:,.0f} samples/s, "
+          f"{film.rays / seconds:,.0f} rays/s, invalid samples {film.invalid}")
+    for x, y, s in film.invalid_samples:
+        print(f"  invalid sample at pixel ({x}, {y}), sample {s}: replay with "
+              f"paintfarm render ... --pixel {x},{y} --sample {s}")
+
+
+def cmd_bench(args) -> None:
+    from tracer import compile_scene
+    from workers import LocalPool
+    from workers.farm import render_image, warm_pool
+
+    scene = _load(args)
+    compiled = compile_scene(scene)
+    t0 = time.perf_counter()
+    from tracer import warm_up
+    warm_up(compiled)  # compiles in this process (or loads from the disk cache)
+    compile_s = time.perf_counter() - t0
+    pool = LocalPool(_workers(args.workers))
+    try:
+        warm_pool(pool, compiled)
+        t0 = time.perf_counter()
+        film = render_image(compiled, pool, args.tile_size)
+        seconds = time.perf_counter() - t0
+    finally:
+        pool.shutdown()
+    out = {"scene": scene.name, "width": compiled.width, "height": compiled.height,
+           "spp": compiled.spp, "workers": pool.size, "seconds": round(seconds, 4),
+           "samples_per_s": round(film.samples / seconds), "rays_per_s": round(film.rays / seconds),
+           "rays_per_sample": round(film.rays / film.samples, 3), "compile_s": round(compile_s, 3),
+           "machine": f"{platform.machine()} {os.cpu_count()} cores"}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:16s} {v}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from tracer.constants import DEFAULT_TILE_SIZE
+    p = argparse.ArgumentParser(prog="paintfarm", description="A render job service for path tracing.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scene_args(sp):
+        sp.add_argument("scene", nargs="?", default=None,
+                        help="scene JSON file or built-in name (default: the smallpaint room)")
+        sp.add_argument("--spp", type=int, help="samples per pixel")
+        sp.add_argument("--size", type=_size, help="WIDTHxHEIGHT")
+        sp.add_argument("--seed", type=int)
+        sp.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+        sp.add_argument("--tile-size", type=int, default=DEFAULT_TILE_SIZE)
+
+    r = sub.add_parser("render", help="render a scene to EXR (linear) or PNG (display)")
+    scene_args(r)
+    r.add_argument("-o", "--output", default="out.png", help="OUT.exr or OUT.png")
+    r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--pixel", type=lambda s: tuple(int(v) for v in s.split(",")),
+                   help="X,Y: trace one sample of this pixel and print its path")
+    r.add_argument("--sample", type=int, help="the sample index for --pixel (default 0)")
+    r.set_defaults(func=cmd_render)
+
+    b = sub.add_parser("bench", help="measure samples/s and rays/s")
+    scene_args(b)
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,44 @@
+"""Shared helpers for the tests: scenes built in code and single-process renders."""
+from __future__ import annotations
+
+import numpy as np
+
+from tracer import Film, compile_scene, parse_scene, render_tile, tile_grid
+
+
+def scene(objects, materials=None, camera=None, **render):
+    data = {"objects": objects, "materials": materials or {}, "render": {"width": 16, "height": 16,
+                                                                       "spp": 16, **render}}
+    if camera:
+        data["camera"] = camera
+    return parse_scene(data)
+
+
+def furnace(albedo, emission=1.0, **render):
+    """The camera inside a closed sphere of the given albedo and emission: every pixel is
+    emission / (1 - albedo)."""
+    mat = {"type": "diffuse", "albedo": albedo, "emission": emission}
+    return scene([{"type": "sphere", "center": [0, 0, 0], "radius": 10.0, "material": mat}], **render)
+
+
+def render(sc, spp=None, tile_size=None, passes=None) -> Film:
+    """Render in this process: every tile, passes of the given sizes (default one pass)."""
+    compiled = compile_scene(sc)
+    spp = compiled.spp if spp is None else spp
+    passes = passes or [spp]
+    film = Film(compiled.width, compiled.height)
+    tiles = tile_grid(compiled.width, compiled.height, tile_size or max(compiled.width, compiled.height))
+    start = 0
+    for n in passes:
+        for rect in tiles:
+            prev = film.tile_state(rect) if start else None
+            film.store(render_tile(compiled, rect.x0, rect.y0, rect.w, rect.h, start, n, prev))
+        start += n
+    return film
+
+
+def zscore(film: Film, expected: float, independent=True) -> float:
+    """z of the image mean (all pixels and channels) against expected."""
+    mean = film.image().mean()
+    var = film.variance_of_mean(independent).mean() / film.image()[..., 0].size / 3
+    return float((mean - expected) / np.sqrt(var))

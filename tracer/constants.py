@@ -1,0 +1,70 @@
+"""Every tunable number of the tracer, named and documented in one place.
+
+The scene format's defaults live in ``tracer.scene`` (they are part of the user-facing contract);
+this module holds the numbers the kernels and the validation use.
+"""
+import math
+
+# --- Ray spawning -----------------------------------------------------------------------------
+#: A new ray starts this far off the surface, relative to the magnitude of the hit point (or of
+#: the hit distance, whichever is larger). Relative, so it holds at any scene scale; 2^-32 is
+#: ~10^6 float64 ulps: far above the rounding error of a hit point, far below anything visible.
+SPAWN_OFFSET_REL = 2.0 ** -32
+
+#: Closest-hit searches start with this distance ("no hit yet").
+T_INFINITY = math.inf
+
+# --- Sampling ---------------------------------------------------------------------------------
+#: Largest float64 below 1: samples are clamped to [0, ONE_MINUS_EPSILON].
+ONE_MINUS_EPSILON = 1.0 - 2.0 ** -53
+
+#: Sample dimensions: 0 and 1 jitter the camera ray over the pixel; then each bounce owns a
+#: fixed block, so dimension d means the same thing in every path (what makes Halton work).
+DIM_PIXEL_X = 0
+DIM_PIXEL_Y = 1
+DIM_FIRST_BOUNCE = 2
+DIMS_PER_BOUNCE = 8
+#: Offsets inside a bounce block.
+DIM_BSDF_U = 0        # direction, first coordinate
+DIM_BSDF_V = 1        # direction, second coordinate
+DIM_BSDF_CHOICE = 2   # reflect-or-refract at glass
+DIM_ROULETTE = 3      # Russian roulette
+DIM_LIGHT_CHOICE = 4  # which light next-event estimation samples
+DIM_LIGHT_U = 5
+DIM_LIGHT_V = 6
+
+#: Halton uses one prime base per dimension for this many dimensions (~30 bounces); deeper
+#: dimensions fall back to the pseudo-random sampler, as pbrt's Halton does past its table.
+HALTON_DIMENSIONS = 256
+
+#: The lecture's painterly sampler: two Halton sequences (bases 2 and 3) shared by every
+#: dimension and every pixel. Correlated on purpose; biased; a look, not an estimator.
+PAINTERLY_BASES = (2, 3)
+
+# --- Russian roulette -------------------------------------------------------------------------
+#: Paths never grow longer than this many segments unless the scene asks. With throughput
+#: roulette an albedo-0.999 furnace loses 0.999^10000 = 5e-5 of its energy to this cap.
+DEFAULT_MAX_DEPTH = 10_000
+
+
+# --- Film ---------------------------------------------------------------------------------------
+#: How many invalid (NaN, Inf, negative) samples each tile records for replay.
+INVALID_RECORDS_PER_TILE = 8
+
+# --- Error metric -------------------------------------------------------------------------------
+#: relMSE = mean (I - R)^2 / (R^2 + RELMSE_EPSILON), as in the issues and in Mitsuba's tools.
+RELMSE_EPSILON = 0.01
+
+# --- Scene limits (validation) ------------------------------------------------------------------
+#: Emission above this is rejected: its square (the film's second moment) must stay finite.
+MAX_EMISSION = 1e100
+#: Coordinates and radii beyond this magnitude are rejected: squares must stay finite.
+MAX_COORDINATE = 1e100
+#: An index of refraction above this is rejected.
+MAX_IOR = 1e6
+#: Camera basis vectors closer to parallel than this (|sin| of the angle) are rejected.
+MIN_CAMERA_SIN = 1e-9
+
+# --- Display --------------------------------------------------------------------------------------
+#: Default tile edge in pixels.
+DEFAULT_TILE_SIZE = 32

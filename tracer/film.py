@@ -1,0 +1,105 @@
+"""The film: per-pixel running sums for the whole image, the mean image, and error estimates."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import constants as C
+from .tiles import Rect, TileResult, TileState
+
+
+@dataclass
+class Film:
+    width: int
+    height: int
+    state: TileState = None
+    rays: int = 0
+    invalid: int = 0
+    invalid_samples: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.state is None:
+            self.state = TileState.empty(self.width, self.height)
+
+    def tile_state(self, rect: Rect) -> TileState:
+        """The running sums of rect, to continue in the next pass."""
+        ys, xs = slice(rect.y0, rect.y0 + rect.h), slice(rect.x0, rect.x0 + rect.w)
+        s = self.state
+        return TileState(s.sum_a[ys, xs].copy(), s.sum_b[ys, xs].copy(), s.sum_sq[ys, xs].copy(),
+                         s.count[ys, xs].copy())
+
+    def store(self, result: TileResult) -> None:
+        """Take a tile's continued sums (they replace the rectangle's) and its counters."""
+        r = result.rect
+        ys, xs = slice(r.y0, r.y0 + r.h), slice(r.x0, r.x0 + r.w)
+        self.state.sum_a[ys, xs] = result.state.sum_a
+        self.state.sum_b[ys, xs] = result.state.sum_b
+        self.state.sum_sq[ys, xs] = result.state.sum_sq
+        self.state.count[ys, xs] = result.state.count
+        self.rays += result.rays
+        self.invalid += result.invalid
+        room = C.INVALID_RECORDS_PER_TILE - len(self.invalid_samples)
+        self.invalid_samples.extend(result.invalid_samples[:max(room, 0)])
+
+    @property
+    def samples(self) -> int:
+        return int(self.state.count.sum())
+
+    def image(self) -> np.ndarray:
+        """Mean linear radiance, (height, width, 3) float64; 0 where no sample landed."""
+        n = np.maximum(self.state.count, 1)[..., None]
+        return (self.state.sum_a + self.state.sum_b) / n
+
+    def variance_of_mean(self, independent_samples: bool = True) -> np.ndarray:
+        """Per-pixel, per-channel variance of the mean image.
+
+        independent_samples: from the second moment (pseudo-random samples). Otherwise (Halton,
+        whose samples within a pixel are correlated) from the two independently randomised halves:
+        Var[(A + B) / 2] ~ (A - B)^2 / 4, which is honest for any randomised QMC.
+        """
+        s = self.state
+        n = s.count[..., None].astype(np.float64)
+        if independent_samples:
+            mean = (s.sum_a + s.sum_b) / np.maximum(n, 1)
+            var = (s.sum_sq - n * mean * mean) / np.maximum(n - 1, 1)
+            return np.where(n > 1, np.maximum(var, 0.0) / np.maximum(n, 1), np.inf)
+        na = np.ceil(n / 2)
+        nb = np.floor(n / 2)
+        a = s.sum_a / np.maximum(na, 1)
+        b = s.sum_b / np.maximum(nb, 1)
+        return np.where(nb > 0, (a - b) ** 2 / 4.0, np.inf)
+
+    def estimated_relmse(self, independent_samples: bool = True) -> float:
+        mean = self.image()
+        var = self.variance_of_mean(independent_samples)
+        return float(np.mean(var / (mean * mean + C.RELMSE_EPSILON)))
+
+    def estimated_rmse(self, independent_samples: bool = True) -> float:
+        return float(np.sqrt(np.mean(self.variance_of_mean(independent_samples))))
+
+    # --- persistence -------------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        tmp = path.with_suffix(".tmp.npz")
+        s = self.state
+        np.savez(tmp, sum_a=s.sum_a, sum_b=s.sum_b, sum_sq=s.sum_sq, count=s.count,
+                 counters=np.array([self.width, self.height, self.rays, self.invalid]),
+                 invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3))
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Film":
+        with np.load(path) as z:
+            w, h, rays, invalid = (int(v) for v in z["counters"])
+            state = TileState(z["sum_a"], z["sum_b"], z["sum_sq"], z["count"])
+            return cls(w, h, state, rays, invalid, [tuple(map(int, r)) for r in z["invalid_samples"]])
+
+
+def relmse(image: np.ndarray, reference: np.ndarray, reference_variance: np.ndarray | None = None) -> float:
+    """mean (I - R)^2 / (R^2 + 0.01), less the reference's own variance where given."""
+    err = (image - reference) ** 2
+    if reference_variance is not None:
+        err = err - reference_variance
+    return float(np.mean(err / (reference * reference + C.RELMSE_EPSILON)))

@@ -1,0 +1,15 @@
+"""The pinhole camera: a pixel position to a primary ray direction. Row 0 is the top row."""
+from . import codes
+from .jit import kernel
+from .vec import normalize
+
+
+@kernel
+def camera_direction(fparams, width, height, px, py):
+    """Unit direction through image point (px, py), in pixels from the top-left corner."""
+    x = 2.0 * px / width - 1.0
+    y = 1.0 - 2.0 * py / height
+    r, u, f = codes.P_CAM_RIGHT, codes.P_CAM_UP, codes.P_CAM_FORWARD
+    return normalize((fparams[f] + fparams[r] * x + fparams[u] * y,
+                      fparams[f + 1] + fparams[r + 1] * x + fparams[u + 1] * y,
+                      fparams[f + 2] + fparams[r + 2] * x + fparams[u + 2] * y))

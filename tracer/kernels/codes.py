@@ -1,0 +1,50 @@
+"""Integer codes the kernels dispatch on. Strings stop at compile time (tracer.compile)."""
+
+# Object kinds
+SHAPE_SPHERE = 0
+SHAPE_PLANE = 1
+
+# Material kinds
+MAT_DIFFUSE = 0
+MAT_MIRROR = 1
+MAT_GLASS = 2
+
+# Fresnel
+FRESNEL_EXACT = 0
+FRESNEL_SCHLICK = 1
+
+# Samplers
+SAMPLER_RANDOM = 0
+SAMPLER_HALTON = 1
+SAMPLER_PAINTERLY = 2
+
+# Diffuse sampling
+DIFFUSE_COSINE = 0
+DIFFUSE_UNIFORM = 1
+
+# Russian roulette
+ROULETTE_THROUGHPUT = 0
+ROULETTE_FIXED = 1
+
+# Integrators
+INTEGRATOR_PATH = 0
+INTEGRATOR_NEE = 1
+
+# Indices into the float parameter vector handed to the kernel
+P_CAM_POS = 0        # 3 values
+P_CAM_RIGHT = 3      # 3 values: right * tan(fov/2)
+P_CAM_UP = 6         # 3 values: up * tan(fov/2) * height/width
+P_CAM_FORWARD = 9    # 3 values
+P_RR_STOP = 12       # fixed roulette stop probability
+N_FLOAT_PARAMS = 13
+
+# Indices into the integer parameter vector
+I_WIDTH = 0
+I_HEIGHT = 1
+I_SAMPLER = 2
+I_DIFFUSE = 3
+I_RR_MODE = 4
+I_RR_START = 5
+I_MAX_DEPTH = 6
+I_SEED_KEY = 7       # the scene seed, hashed (int64 bit pattern)
+N_INT_PARAMS = 8

@@ -1,0 +1,275 @@
+"""The path integrator: follow a ray and you read the program (smallpaint's trace(), iterative).
+
+This module is also the template of every specialised kernel. ``tracer.specialise`` writes a
+copy with the feature block below set to the scene's features; Numba treats module globals as
+compile-time constants, so a branch on an absent feature is deleted before code generation and
+costs nothing. As written here (all True) it is the general kernel.
+
+Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``):
+  geometry = (spheres[ns, 4] = centre, radius; sphere_material[ns]; sphere_light[ns] = index into
+              lights or -1; planes[np, 4] = unit normal, offset; plane_material[np];
+              lights[nl] = sphere index of each emissive sphere)
+  materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
+Object ids: sphere i is i, plane j is ns + j.
+"""
+import math
+
+import numpy as np
+
+from .. import constants as C
+from . import codes
+from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
+from .camera import camera_direction
+from .jit import kernel
+from .lights import cone_pdf, sample_cone, sphere_cone
+from .sampling import pixel_key, sample_dim, sample_key
+from .shapes import plane_distance, sphere_roots
+from .vec import add, dot, madd, max_abs, max_component, mul, normalize, scale, sub
+
+# --- features: tracer.specialise rewrites this block for each scene ---
+HAS_SPHERES = True
+HAS_PLANES = True
+HAS_DIFFUSE = True
+HAS_MIRROR = True
+HAS_GLASS = True
+HAS_EMISSION = True
+HAS_NEE = True
+# --- end features ---
+
+INF = math.inf
+
+
+@kernel
+def closest_hit(geometry, o, d, leaving, inward):
+    """(t, id) of the closest hit, id -1 on a miss.
+
+    ``leaving`` is the surface the ray starts on. Both shapes are convex, so a ray cannot meet the
+    surface it leaves again, except a sphere it enters, and then only at the far root. Skipping
+    that surface instead of requiring t > epsilon is what keeps self-intersection away at any
+    scale.
+    """
+    spheres, planes = geometry[0], geometry[3]
+    ns = spheres.shape[0]
+    t_best = INF
+    hit = -1
+    if HAS_SPHERES:
+        for i in range(ns):
+            t0, t1 = sphere_roots(spheres[i, 0], spheres[i, 1], spheres[i, 2], spheres[i, 3], o, d)
+            if i == leaving:
+                if not inward:
+                    continue
+                t = t1
+            else:
+                t = t0 if t0 > 0.0 else t1
+            if t > 0.0 and t < t_best:
+                t_best = t
+                hit = i
+    if HAS_PLANES:
+        for j in range(planes.shape[0]):
+            if ns + j == leaving:
+                continue
+            t = plane_distance(planes[j, 0], planes[j, 1], planes[j, 2], planes[j, 3], o, d)
+            if t < t_best:
+                t_best = t
+                hit = ns + j
+    return t_best, hit
+
+
+@kernel
+def spawn(p, n, t, towards):
+    """A ray origin just off the surface at p (normal n), on the side of direction towards."""
+    offset = C.SPAWN_OFFSET_REL * max(max_abs(p), t)
+    return madd(p, n, offset if dot(towards, n) > 0.0 else -offset)
+
+
+@kernel
+def light_pdf(geometry, p, light_index):
+    """Solid-angle density with which next-event estimation picks a direction from p to the
+    light (uniform choice among lights, uniform in its cone); 0 if p is inside it."""
+    spheres, lights = geometry[0], geometry[5]
+    s = lights[light_index]
+    _, _, omc = sphere_cone(p, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
+    if omc <= 0.0:
+        return 0.0
+    return cone_pdf(omc) / lights.shape[0]
+
+
+@kernel
+def next_event(geometry, materials, o, n, hit, inside, albedo, dmode, u_choice, u1, u2):
+    """Radiance / throughput from one light sample at the diffuse point o (facing normal n, on
+    surface hit, seen from inside it if inside), MIS-weighted against BSDF sampling with the
+    power heuristic. Returns (radiance, rays)."""
+    spheres, sphere_material, lights = geometry[0], geometry[1], geometry[5]
+    nl = lights.shape[0]
+    k = min(int(u_choice * nl), nl - 1)
+    s = lights[k]
+    axis, _, omc = sphere_cone(o, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
+    if omc <= 0.0:
+        return (0.0, 0.0, 0.0), 0
+    wi = sample_cone(axis, omc, u1, u2)
+    cos_l = dot(wi, n)
+    if cos_l <= 0.0:
+        return (0.0, 0.0, 0.0), 0
+    _, blocker = closest_hit(geometry, o, wi, hit, inside)
+    if blocker != s:
+        return (0.0, 0.0, 0.0), 1
+    p_light = cone_pdf(omc) / nl
+    p_bsdf = diffuse_pdf(cos_l, dmode)
+    weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
+    emission = materials[2][sphere_material[s]]
+    f = scale(albedo, INV_PI * cos_l * weight)
+    return (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), 1
+
+
+@kernel
+def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sample_index):
+    """Radiance along the camera ray direction d; returns (radiance, rays traced)."""
+    spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
+    kind, albedos, emissions, iors, fresnels, emissive = materials
+    sampler = iparams[codes.I_SAMPLER]
+    dmode = iparams[codes.I_DIFFUSE]
+    rr_mode = iparams[codes.I_RR_MODE]
+    rr_start = iparams[codes.I_RR_START]
+    rr_stop = fparams[codes.P_RR_STOP]
+    ns = spheres.shape[0]
+
+    o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1], fparams[codes.P_CAM_POS + 2])
+    throughput = (1.0, 1.0, 1.0)
+    radiance = (0.0, 0.0, 0.0)
+    leaving = -1
+    inward = False
+    bsdf_pdf = 0.0  # density of the diffuse sample that made this ray; 0 after camera/specular
+    rays = 0
+    for depth in range(iparams[codes.I_MAX_DEPTH]):
+        dim = C.DIM_FIRST_BOUNCE + depth * C.DIMS_PER_BOUNCE
+
+        # Possibly terminate the path with Russian roulette.
+        if depth >= rr_start:
+            u = sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_ROULETTE)
+            if rr_mode == codes.ROULETTE_FIXED:
+                if u < rr_stop:
+                    break
+                throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
+            else:
+                q = min(1.0, max_component(throughput))
+                if u >= q:
+                    break
+                throughput = scale(throughput, 1.0 / q)
+
+        # Find the closest surface; a ray that leaves the scene carries nothing.
+        rays += 1
+        t, hit = closest_hit(geometry, o, d, leaving, inward)
+        if hit < 0:
+            break
+        p = madd(o, d, t)
+        if HAS_SPHERES and hit < ns:
+            m = sphere_material[hit]
+            n = scale(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])), 1.0 / spheres[hit, 3])
+        else:
+            m = plane_material[hit - ns]
+            n = (planes[hit - ns, 0], planes[hit - ns, 1], planes[hit - ns, 2])
+
+        # Add emitted radiance, weighted against the light sample that could have found it.
+        if HAS_EMISSION and emissive[m]:
+            w = 1.0
+            if HAS_NEE and bsdf_pdf > 0.0 and hit < ns and sphere_light[hit] >= 0:
+                p_light = light_pdf(geometry, o, sphere_light[hit])
+                w = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
+            e = emissions[m]
+            radiance = madd(radiance, mul(throughput, (e[0], e[1], e[2])), w)
+
+        # Scatter. nf is the normal on the side the ray arrived from.
+        entering = dot(d, n) < 0.0
+        nf = n if entering else scale(n, -1.0)
+        mk = kind[m]
+        if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+            a = albedos[m]
+            albedo = (a[0], a[1], a[2])
+            o = spawn(p, nf, t, nf)
+            if HAS_NEE and max_component(albedo) > 0.0:
+                direct, r = next_event(
+                    geometry, materials, o, nf, hit, not entering, albedo, dmode,
+                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_CHOICE),
+                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_U),
+                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_V))
+                radiance = add(radiance, mul(throughput, direct))
+                rays += r
+            d, wfactor, pdf, _ = sample_diffuse(
+                nf, sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_U),
+                sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_V), dmode)
+            throughput = mul(throughput, scale(albedo, wfactor))
+            bsdf_pdf = pdf if HAS_NEE else 0.0
+        elif HAS_MIRROR and mk == codes.MAT_MIRROR:
+            a = albedos[m]
+            d = reflect(d, nf)
+            throughput = mul(throughput, (a[0], a[1], a[2]))
+            o = spawn(p, n, t, d)
+            bsdf_pdf = 0.0
+        elif HAS_GLASS:
+            ior = iors[m]
+            eta = 1.0 / ior if entering else ior  # n_incident / n_transmitted
+            cos_i = -dot(d, nf)
+            if fresnels[m] == codes.FRESNEL_SCHLICK:
+                fr, cos_t = fresnel_schlick(cos_i, eta)
+            else:
+                fr, cos_t = fresnel_exact(cos_i, eta)
+            if sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_CHOICE) < fr:
+                d = reflect(d, nf)
+            else:
+                d = normalize(refract(d, nf, eta, cos_i, cos_t))
+                # Radiance is n^2-scaled across the interface (pbrt's non-symmetric scattering).
+                throughput = scale(throughput, eta * eta)
+            o = spawn(p, n, t, d)
+            bsdf_pdf = 0.0
+
+        # End paths that can carry nothing more: exact, every later term would be 0.
+        if max_component(throughput) <= 0.0:
+            break
+        leaving = hit
+        inward = dot(d, n) < 0.0
+    return radiance, rays
+
+
+@kernel
+def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start,
+                       sample_count, sum_a, sum_b, sum_sq, count, records):
+    """Add samples [sample_start, sample_start + sample_count) of every pixel of the tile to the
+    running sums (even sample indices to sum_a, odd to sum_b), in sample order. Invalid samples
+    (NaN, Inf, negative) are dropped; the first records.shape[0] are written to records as
+    (x, y, sample). Returns (rays traced, invalid samples)."""
+    width = iparams[codes.I_WIDTH]
+    height = iparams[codes.I_HEIGHT]
+    sampler = iparams[codes.I_SAMPLER]
+    seed_hash = np.uint64(iparams[codes.I_SEED_KEY])
+    rays = 0
+    invalid = 0
+    for j in range(h):
+        py = y0 + j
+        for i in range(w):
+            px = x0 + i
+            pix_key = pixel_key(seed_hash, py * width + px)
+            for s in range(sample_start, sample_start + sample_count):
+                smp_key = sample_key(pix_key, s)
+                ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
+                uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
+                d = camera_direction(fparams, width, height, px + ux, py + uy)
+                value, r = trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s)
+                rays += r
+                # Drop and record invalid samples: nothing non-finite or negative reaches the film.
+                ok = True
+                for c in range(3):
+                    if not (value[c] >= 0.0 and value[c] < INF):
+                        ok = False
+                if not ok:
+                    if invalid < records.shape[0]:
+                        records[invalid, 0] = px
+                        records[invalid, 1] = py
+                        records[invalid, 2] = s
+                    invalid += 1
+                    continue
+                half = sum_a if (s & 1) == 0 else sum_b
+                for c in range(3):
+                    half[j, i, c] += value[c]
+                    sum_sq[j, i, c] += value[c] * value[c]
+                count[j, i] += 1
+    return rays, invalid

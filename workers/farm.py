@@ -1,0 +1,37 @@
+"""Render a whole image on a pool: every tile, all samples, results stored in a Film."""
+from __future__ import annotations
+
+import time
+from concurrent.futures import as_completed
+from typing import Callable
+
+from tracer import CompiledScene, Film, TileResult, tile_grid
+
+from .local import LocalPool
+from .task import TileTask
+
+
+def warm_pool(pool: LocalPool, scene: CompiledScene) -> float:
+    """Have every worker load (or compile) the scene's kernel; returns seconds taken. One tiny
+    task per worker: each worker holds one task at a time, so each gets one."""
+    t0 = time.perf_counter()
+    rect = tile_grid(scene.width, scene.height, 1)[0]
+    futures = [pool.submit(TileTask(scene, rect, 0, 1)) for _ in range(pool.size)]
+    for f in futures:
+        f.result()
+    return time.perf_counter() - t0
+
+
+def render_image(scene: CompiledScene, pool: LocalPool, tile_size: int, spp: int | None = None,
+                 on_tile: Callable[[TileResult], None] | None = None) -> Film:
+    """All tiles, spp samples each (default the scene's), largest work first."""
+    spp = scene.spp if spp is None else spp
+    film = Film(scene.width, scene.height)
+    tiles = tile_grid(scene.width, scene.height, tile_size)
+    futures = [pool.submit(TileTask(scene, r, 0, spp), fairness=k) for k, r in enumerate(tiles)]
+    for f in as_completed(futures):
+        result = f.result()
+        film.store(result)
+        if on_tile:
+            on_tile(result)
+    return film

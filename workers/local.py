@@ -1,0 +1,189 @@
+"""The embedded backend: worker processes on this machine, supervised.
+
+Unlike concurrent.futures.ProcessPoolExecutor, which breaks for good when one worker dies, this
+pool notices a dead worker (its process sentinel fires), starts a replacement, and runs the
+tile the dead one held again, up to max_attempts times; a tile that kills workers that often
+fails alone with WorkerCrashed naming it, and the pool and every other task go on.
+
+Ordering: a heap keyed by (-priority, fairness, sequence). Callers give each job's tasks an
+increasing fairness number (its own count of tasks submitted), so tasks of equal priority from
+different jobs interleave and no job starves behind a big one.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+import multiprocessing as mp
+import threading
+import traceback
+from concurrent.futures import Future
+from multiprocessing.connection import wait
+
+from .task import TileTask, run_tile_task
+
+#: A tile is tried on this many worker processes before its job is failed.
+DEFAULT_MAX_ATTEMPTS = 3
+
+
+class WorkerCrashed(RuntimeError):
+    """The task killed every worker process that tried it."""
+
+
+class TaskFailed(RuntimeError):
+    """The task raised an exception in the worker; the message holds its traceback."""
+
+
+def _worker_main(conn) -> None:
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        try:
+            conn.send(("ok", run_tile_task(task)))
+        except Exception:  # report, never die of a task's error
+            conn.send(("error", traceback.format_exc()))
+
+
+class _Worker:
+    def __init__(self, ctx):
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.process.start()
+        child.close()
+        self.job = None  # (future, task, attempts) while busy
+
+
+class LocalPool:
+    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS):
+        if workers < 1:
+            raise ValueError("workers: must be >= 1")
+        self._ctx = mp.get_context("spawn")  # no fork of a threaded server process
+        self._max_attempts = max_attempts
+        self._lock = threading.Lock()
+        self._queue: list = []
+        self._seq = itertools.count()
+        self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
+        self._closed = False
+        self._workers = [_Worker(self._ctx) for _ in range(workers)]
+        self.crashes = 0
+        self._thread = threading.Thread(target=self._supervise, name="pool-supervisor", daemon=True)
+        self._thread.start()
+
+    # --- public ----------------------------------------------------------------------------
+    @property
+    def size(self) -> int:
+        return len(self._workers)
+
+    def pids(self) -> list[int]:
+        return [w.process.pid for w in self._workers]
+
+    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
+        future: Future = Future()
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("pool is shut down")
+            heapq.heappush(self._queue, ((-priority, fairness, next(self._seq)), future, task, 0))
+        self._wake()
+        return future
+
+    def pending(self) -> int:
+        with self._lock:
+            return len(self._queue) + sum(w.job is not None for w in self._workers)
+
+    def shutdown(self) -> None:
+        with self._lock:
+            self._closed = True
+            queued, self._queue = self._queue, []
+        for _, future, _, _ in queued:
+            future.cancel()
+        self._wake()
+        self._thread.join(timeout=10)
+        for w in self._workers:
+            try:
+                w.conn.send(None)
+            except OSError:
+                pass
+        for w in self._workers:
+            w.process.join(timeout=2)
+            if w.process.is_alive():
+                w.process.kill()
+
+    # --- supervisor --------------------------------------------------------------------------
+    def _wake(self) -> None:
+        try:
+            self._wake_w.send_bytes(b"x")
+        except OSError:
+            pass
+
+    def _dispatch(self) -> None:
+        with self._lock:
+            for w in self._workers:
+                if w.job is not None:
+                    continue
+                while self._queue:
+                    key, future, task, attempts = heapq.heappop(self._queue)
+                    if future.set_running_or_notify_cancel():
+                        w.job = (key, future, task, attempts)
+                        w.conn.send(task)
+                        break
+                if not self._queue:
+                    break
+
+    def _finish(self, w: _Worker) -> None:
+        try:
+            status, payload = w.conn.recv()
+        except (EOFError, OSError):
+            return  # the process died mid-send: its sentinel handles it
+        _, future, _, _ = w.job
+        w.job = None
+        if status == "ok":
+            future.set_result(payload)
+        else:
+            future.set_exception(TaskFailed(payload))
+
+    def _replace(self, i: int) -> None:
+        dead = self._workers[i]
+        self.crashes += 1
+        dead.conn.close()
+        self._workers[i] = _Worker(self._ctx)
+        if dead.job is None:
+            return
+        key, future, task, attempts = dead.job
+        attempts += 1
+        if attempts >= self._max_attempts:
+            future.set_exception(WorkerCrashed(
+                f"{task.describe()} killed {attempts} worker processes "
+                f"(exit code {dead.process.exitcode}); giving up on it"))
+        else:
+            with self._lock:  # run it again, ahead of newer work
+                heapq.heappush(self._queue, (key, future, task, attempts))
+
+    def _supervise(self) -> None:
+        while True:
+            with self._lock:
+                if self._closed:
+                    for w in self._workers:
+                        if w.job is not None and not w.job[1].done():
+                            w.job[1].set_exception(RuntimeError("the worker pool was shut down"))
+                    return
+            self._dispatch()
+            waitables = {self._wake_r: None}
+            for i, w in enumerate(self._workers):
+                waitables[w.process.sentinel] = ("dead", i)
+                if w.job is not None:
+                    waitables[w.conn] = ("result", i)
+            for ready in wait(list(waitables), timeout=1.0):
+                what = waitables[ready]
+                if what is None:
+                    while self._wake_r.poll():
+                        self._wake_r.recv_bytes()
+                elif what[0] == "result":
+                    self._finish(self._workers[what[1]])
+            for i, w in enumerate(self._workers):
+                if not w.process.is_alive():
+                    if w.job is not None and w.conn.poll():
+                        self._finish(w)  # it finished its tile, then died
+                    self._replace(i)
