@@ -106,6 +106,58 @@ def cmd_bench(args) -> None:
             print(f"{k:16s} {v}")
 
 
+def cmd_serve(args) -> None:
+    import uvicorn
+
+    from .app import create_app
+    from .config import Settings
+
+    settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers,
+                                 data_dir=args.data_dir, scheduler=args.scheduler)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
+                log_level=args.log_level)
+
+
+def cmd_submit(args) -> None:
+    import httpx
+    from tqdm import tqdm
+
+    from tracer import SceneError, load_scene
+
+    try:
+        scene = load_scene(args.scene).model_dump(mode="json")
+    except SceneError as err:
+        sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
+    body = {"scene": scene}
+    for key in ("priority", "time_limit_s", "target_error", "name", "tile_size"):
+        if getattr(args, key) is not None:
+            body[key] = getattr(args, key)
+    with httpx.Client(base_url=args.server, timeout=30) as client:
+        r = client.post("/jobs", json=body)
+        if r.status_code != 202:
+            sys.exit(f"rejected ({r.status_code}):\n  " + "\n  ".join(r.json().get("errors", [r.text])))
+        job = r.json()
+        print(f"job {job['id']} {job['status']}: {args.server.rstrip('/')}{r.headers['location']}")
+        if not (args.wait or args.output):
+            return
+        with tqdm(total=1.0, unit="", bar_format="{l_bar}{bar}| {postfix}", disable=args.quiet) as bar:
+            while job["status"] in ("queued", "running"):
+                time.sleep(0.5)
+                job = client.get(f"/jobs/{job['id']}").json()
+                bar.n = round(job["progress"]["fraction"], 4)
+                bar.set_postfix_str(f"{job['progress']['spp_done']}/{job['progress']['spp_target']} spp")
+        print(f"job {job['id']} {job['status']} ({job['stop_reason']}) in {job['elapsed_s']:.2f} s")
+        if job["status"] != "done":
+            sys.exit(job.get("error") or job["status"])
+        if args.output:
+            fmt = "exr" if args.output.lower().endswith(".exr") else "png"
+            img = client.get(f"/jobs/{job['id']}/image.{fmt}")
+            img.raise_for_status()
+            with open(args.output, "wb") as f:
+                f.write(img.content)
+            print(f"wrote {args.output}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from tracer.constants import DEFAULT_TILE_SIZE
     p = argparse.ArgumentParser(prog="paintfarm", description="A render job service for path tracing.")
@@ -134,6 +186,28 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(b)
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_bench)
+
+    sv = sub.add_parser("serve", help="run the HTTP render service")
+    sv.add_argument("--host", default=None, help="default 127.0.0.1")
+    sv.add_argument("--port", type=int, default=None, help="default 8000")
+    sv.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
+    sv.add_argument("--data-dir", default=None, help="SQLite and job files (default ./paintfarm-data)")
+    sv.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler")
+    sv.add_argument("--log-level", default="info")
+    sv.set_defaults(func=cmd_serve)
+
+    sb = sub.add_parser("submit", help="submit a scene to a running service")
+    sb.add_argument("scene", nargs="?", default=None)
+    sb.add_argument("--server", default="http://127.0.0.1:8000")
+    sb.add_argument("--wait", action="store_true", help="show progress until the job ends")
+    sb.add_argument("-o", "--output", help="fetch the final image to OUT.png or OUT.exr (implies --wait)")
+    sb.add_argument("--priority", type=int)
+    sb.add_argument("--time-limit-s", type=float, dest="time_limit_s")
+    sb.add_argument("--target-error", type=float, dest="target_error")
+    sb.add_argument("--tile-size", type=int, dest="tile_size")
+    sb.add_argument("--name")
+    sb.add_argument("--quiet", action="store_true")
+    sb.set_defaults(func=cmd_submit)
     return p
 
 

@@ -18,6 +18,10 @@ class Film:
     rays: int = 0
     invalid: int = 0
     invalid_samples: list = field(default_factory=list)
+    #: Samples per pixel and passes taken so far (kept with the sums, so that a record and its
+    #: film can never disagree about how far a render got).
+    spp_done: int = 0
+    passes_done: int = 0
 
     def __post_init__(self):
         if self.state is None:
@@ -85,16 +89,18 @@ class Film:
         tmp = path.with_suffix(".tmp.npz")
         s = self.state
         np.savez(tmp, sum_a=s.sum_a, sum_b=s.sum_b, sum_sq=s.sum_sq, count=s.count,
-                 counters=np.array([self.width, self.height, self.rays, self.invalid]),
+                 counters=np.array([self.width, self.height, self.rays, self.invalid, self.spp_done,
+                                   self.passes_done]),
                  invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3))
         tmp.replace(path)
 
     @classmethod
     def load(cls, path: str | Path) -> "Film":
         with np.load(path) as z:
-            w, h, rays, invalid = (int(v) for v in z["counters"])
+            w, h, rays, invalid, spp_done, passes_done = (int(v) for v in z["counters"])
             state = TileState(z["sum_a"], z["sum_b"], z["sum_sq"], z["count"])
-            return cls(w, h, state, rays, invalid, [tuple(map(int, r)) for r in z["invalid_samples"]])
+            return cls(w, h, state, rays, invalid, [tuple(map(int, r)) for r in z["invalid_samples"]],
+                       spp_done, passes_done)
 
 
 def relmse(image: np.ndarray, reference: np.ndarray, reference_variance: np.ndarray | None = None) -> float:

@@ -40,6 +40,8 @@ def pass_schedule(spp: int, first: int = 1, growth: float = 2.0, largest: int = 
     passes, done, size = [], 0, max(1, first)
     while done < spp:
         n = min(size, spp - done)
+        if spp - done - n < n // 2:
+            n = spp - done  # fold a small remainder into this pass
         passes.append(n)
         done += n
         size = min(largest, max(size + 1, int(size * growth)))

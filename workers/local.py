@@ -73,6 +73,8 @@ class LocalPool:
         self._thread.start()
 
     # --- public ----------------------------------------------------------------------------
+    name = "local"
+
     @property
     def size(self) -> int:
         return len(self._workers)

@@ -1,0 +1,341 @@
+"""Job lifecycle: queue, passes of tiles on the backend, progress, stopping rules, cancel, resume.
+
+A job renders in passes of growing spp (a 1-spp first pass, so a preview shows fast). Each pass is
+split into tiles that continue the film's running sums, so the image is the same bit for bit
+however it was split, retried or resumed. After every pass the film and the job record are
+persisted: a killed service resumes each unfinished job from its last pass.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+import uuid
+from concurrent.futures import CancelledError, as_completed
+from dataclasses import dataclass, field
+from enum import Enum
+
+from tracer import Film, Scene, compile_scene, encode_image, pass_schedule, tile_grid, warm_up
+from workers import TileTask
+
+from .config import Settings
+from .store import Store
+
+
+class JobStatus(str, Enum):
+    queued = "queued"
+    running = "running"
+    done = "done"
+    failed = "failed"
+    canceled = "canceled"
+
+
+FINISHED = {JobStatus.done, JobStatus.failed, JobStatus.canceled}
+
+
+class StopReason(str, Enum):
+    spp = "spp"                    # reached the requested samples per pixel
+    target_error = "target_error"  # the estimated relMSE fell to the target
+    time_limit = "time_limit"      # the render time limit was reached
+    canceled = "canceled"
+    failed = "failed"
+
+
+class JobNotFound(KeyError):
+    pass
+
+
+class JobConflict(RuntimeError):
+    pass
+
+
+@dataclass
+class Job:
+    record: dict
+    scene: Scene
+    cancel: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    film: Film | None = None
+    tiles_done: int = 0
+    tiles_total: int = 0
+    pass_spp: int = 0         # samples per pixel of the pass in flight
+    version: int = 0          # bumps whenever the record or the film changes
+    film_version: int = 0     # bumps when a pass lands in the film
+    image_cache: dict = field(default_factory=dict)
+    updated: threading.Condition = field(default_factory=threading.Condition)
+
+    @property
+    def id(self) -> str:
+        return self.record["id"]
+
+    @property
+    def status(self) -> JobStatus:
+        return JobStatus(self.record["status"])
+
+
+def _now() -> float:
+    return time.time()
+
+
+class JobManager:
+    def __init__(self, settings: Settings, backend, store: Store):
+        self.settings = settings
+        self.backend = backend
+        self.store = store
+        self._jobs: dict[str, Job] = {}
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._threads: dict[str, threading.Thread] = {}
+        self._fairness = 0
+        for record in store.load_all():
+            if record["status"] in (JobStatus.queued, JobStatus.running):
+                record["status"] = JobStatus.queued.value  # resume from its last persisted pass
+            job = Job(record, Scene.model_validate(record["scene"]))
+            if store.film_path(job.id).exists():
+                job.film = Film.load(store.film_path(job.id))
+                # The film is written before the record: where they differ, the film is right.
+                record.update(spp_done=job.film.spp_done, passes_done=job.film.passes_done)
+            self._jobs[job.id] = job
+        self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
+        self._dispatcher.start()
+
+    # --- API ------------------------------------------------------------------------------------
+    def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
+               time_limit_s: float | None, target_error: float | None, warnings: list[str]) -> Job:
+        compiled_spp = scene.render.spp
+        job_id = uuid.uuid4().hex[:16]
+        now = _now()
+        record = {
+            "id": job_id, "name": name or scene.name, "status": JobStatus.queued.value,
+            "priority": priority, "created_at": now, "started_at": None, "finished_at": None,
+            "updated_at": now, "scene": scene.model_dump(mode="json"),
+            "tile_size": tile_size or self.settings.default_tile_size,
+            "time_limit_s": time_limit_s, "target_error": target_error,
+            "spp_target": compiled_spp, "spp_done": 0, "passes_done": 0,
+            "passes_total": len(self._schedule(compiled_spp)), "elapsed_s": 0.0, "samples": 0,
+            "rays": 0, "invalid_samples": 0, "invalid_sample_records": [], "error": None,
+            "stop_reason": None, "warnings": warnings, "convergence": [], "image_at": None,
+        }
+        job = Job(record, scene)
+        with self._lock:
+            self._jobs[job_id] = job
+        self.store.save(record)
+        self._wake.set()
+        return job
+
+    def get(self, job_id: str) -> Job:
+        try:
+            return self._jobs[job_id]
+        except KeyError:
+            raise JobNotFound(job_id) from None
+
+    def list(self, status: JobStatus | None = None) -> list[Job]:
+        with self._lock:
+            jobs = list(self._jobs.values())
+        return [j for j in jobs if status is None or j.status == status]
+
+    def cancel(self, job_id: str) -> Job:
+        job = self.get(job_id)
+        with job.lock:
+            if job.status in FINISHED:
+                raise JobConflict(f"job {job_id} is already {job.status.value}")
+            job.cancel.set()
+            if job.status == JobStatus.queued:
+                self._finish(job, JobStatus.canceled, StopReason.canceled)
+        return job
+
+    def delete(self, job_id: str) -> None:
+        job = self.get(job_id)
+        if job.status not in FINISHED:
+            raise JobConflict(f"job {job_id} is {job.status.value}: cancel it first")
+        with self._lock:
+            self._jobs.pop(job_id, None)
+        self.store.delete(job_id)
+
+    def image(self, job_id: str, fmt: str, exposure: float) -> tuple[bytes, str, float]:
+        """(file bytes, ETag, Last-Modified time) of the job's current image."""
+        job = self.get(job_id)
+        with job.lock:
+            if job.film is None or job.record["passes_done"] == 0:
+                raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
+            key = (job.film_version, fmt, exposure)
+            if key not in job.image_cache:
+                job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
+            etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
+            return job.image_cache[key], etag, job.record["image_at"]
+
+    def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
+        with job.updated:
+            job.updated.wait_for(lambda: job.version != version, timeout=timeout)
+            return job.version
+
+    def shutdown(self) -> None:
+        self._stopping.set()
+        self._wake.set()
+        for job in self.list():
+            if job.status == JobStatus.running:
+                job.cancel.set()
+        for t in list(self._threads.values()):
+            t.join(timeout=10)
+
+    # --- scheduling -------------------------------------------------------------------------------
+    def _schedule(self, spp: int) -> list[int]:
+        s = self.settings
+        return pass_schedule(spp, s.first_pass_spp, s.pass_growth, s.pass_max_spp)
+
+    def _dispatch(self) -> None:
+        while not self._stopping.is_set():
+            self._wake.wait(timeout=0.5)
+            self._wake.clear()
+            with self._lock:
+                self._threads = {k: t for k, t in self._threads.items() if t.is_alive()}
+                free = self.settings.max_running_jobs - len(self._threads)
+                queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
+                                key=lambda j: (-j.record["priority"], j.record["created_at"]))
+                for job in queued[:max(free, 0)]:
+                    job.record["status"] = JobStatus.running.value
+                    t = threading.Thread(target=self._run, args=(job,), name=f"job-{job.id}",
+                                         daemon=True)
+                    self._threads[job.id] = t
+                    t.start()
+
+    def _changed(self, job: Job, persist: bool = False) -> None:
+        job.record["updated_at"] = _now()
+        if persist:
+            self.store.save(job.record)
+        with job.updated:
+            job.version += 1
+            job.updated.notify_all()
+
+    def _finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
+        job.record.update(status=status.value, stop_reason=reason.value, error=error,
+                          finished_at=_now())
+        self._changed(job, persist=True)
+
+    def _next_fairness(self) -> int:
+        with self._lock:
+            self._fairness += 1
+            return self._fairness
+
+    # --- one job -------------------------------------------------------------------------------
+    def _run(self, job: Job) -> None:
+        rec = job.record
+        try:
+            compiled = compile_scene(job.scene)
+            warm_up(compiled)  # compile here once, so workers load the kernel from the disk cache
+            if job.film is None:
+                job.film = Film(compiled.width, compiled.height)
+            rec["started_at"] = rec["started_at"] or _now()
+            self._changed(job, persist=True)
+            self._render_passes(job, compiled)
+        except Exception as err:  # a job fails alone; the service goes on
+            if not self._stopping.is_set():
+                detail = str(err) or traceback.format_exc(limit=3)
+                self._finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
+
+    def _render_passes(self, job: Job, compiled) -> None:
+        rec = job.record
+        schedule = self._schedule(rec["spp_target"])
+        tiles = tile_grid(compiled.width, compiled.height, rec["tile_size"])
+        independent = job.scene.render.sampler == "random"
+        pixels = compiled.width * compiled.height
+        while rec["spp_done"] < rec["spp_target"]:
+            if job.cancel.is_set():
+                if not self._stopping.is_set():
+                    self._finish(job, JobStatus.canceled, StopReason.canceled)
+                return
+            n = schedule[min(rec["passes_done"], len(schedule) - 1)]
+            n = min(n, rec["spp_target"] - rec["spp_done"])
+            n = self._fit_time_limit(rec, n, pixels)
+            start = rec["spp_done"]
+            job.tiles_done, job.tiles_total, job.pass_spp = 0, len(tiles), n
+            t0 = time.perf_counter()
+            futures = [self.backend.submit(TileTask(compiled, r, start, n, job.film.tile_state(r)
+                                                    if start else None, job.id),
+                                           priority=rec["priority"], fairness=self._next_fairness())
+                       for r in tiles]
+            results = []
+            try:
+                for f in as_completed(futures):
+                    if job.cancel.is_set():
+                        break
+                    results.append(f.result())
+                    job.tiles_done += 1
+                    self._changed(job)
+            except (CancelledError, Exception):
+                for f in futures:
+                    f.cancel()
+                raise
+            if job.cancel.is_set():
+                for f in futures:
+                    f.cancel()
+                continue
+            seconds = time.perf_counter() - t0
+            with job.lock:
+                for r in results:
+                    job.film.store(r)
+                job.film.spp_done, job.film.passes_done = start + n, rec["passes_done"] + 1
+                self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
+                job.film.save(self.store.film_path(job.id))
+                job.film_version += 1
+                film = job.film
+                rec.update(spp_done=start + n, passes_done=rec["passes_done"] + 1,
+                           elapsed_s=rec["elapsed_s"] + seconds, samples=film.samples,
+                           rays=film.rays, invalid_samples=film.invalid,
+                           invalid_sample_records=[list(s) for s in film.invalid_samples],
+                           image_at=_now())
+                rel = film.estimated_relmse(independent)
+                rec["convergence"].append({
+                    "elapsed_s": round(rec["elapsed_s"], 4), "spp": rec["spp_done"],
+                    "relmse": rel if math.isfinite(rel) else None,
+                    "rmse": film.estimated_rmse(independent) if math.isfinite(rel) else None})
+            rec["passes_total"] = rec["passes_done"] + len(schedule[rec["passes_done"]:]) \
+                if rec["spp_done"] < rec["spp_target"] else rec["passes_done"]
+            self._changed(job, persist=True)
+            reason = self._stop_rule(rec)
+            if reason:
+                self._finish(job, JobStatus.done, reason)
+                return
+        self._finish(job, JobStatus.done, StopReason.spp)
+
+    @staticmethod
+    def _fit_time_limit(rec: dict, n: int, pixels: int) -> int:
+        """Shrink the next pass so it ends near the time limit (the image does not depend on how
+        samples are split into passes, so this costs nothing in determinism)."""
+        limit = rec["time_limit_s"]
+        if not limit or rec["elapsed_s"] <= 0 or rec["spp_done"] == 0:
+            return n
+        spp_per_s = rec["spp_done"] / rec["elapsed_s"]
+        return max(1, min(n, int((limit - rec["elapsed_s"]) * spp_per_s)))
+
+    @staticmethod
+    def _stop_rule(rec: dict) -> StopReason | None:
+        if rec["spp_done"] >= rec["spp_target"]:
+            return StopReason.spp
+        target = rec["target_error"]
+        last = rec["convergence"][-1]["relmse"] if rec["convergence"] else None
+        if target is not None and last is not None and last <= target:
+            return StopReason.target_error
+        if rec["time_limit_s"] and rec["elapsed_s"] >= rec["time_limit_s"]:
+            return StopReason.time_limit
+        return None
+
+
+def eta_seconds(job: Job) -> float | None:
+    """Time to the first stopping rule, predicted from the convergence curve: samples per second
+    so far, and error falling as 1/spp."""
+    rec = job.record
+    if job.status in FINISHED:
+        return 0.0
+    if rec["spp_done"] == 0 or rec["elapsed_s"] <= 0:
+        return None
+    rate = rec["spp_done"] / rec["elapsed_s"]
+    etas = [(rec["spp_target"] - rec["spp_done"]) / rate]
+    last = rec["convergence"][-1]["relmse"] if rec["convergence"] else None
+    if rec["target_error"] and last:
+        etas.append(max(0.0, rec["spp_done"] * (last / rec["target_error"] - 1.0)) / rate)
+    if rec["time_limit_s"]:
+        etas.append(max(0.0, rec["time_limit_s"] - rec["elapsed_s"]))
+    return min(etas)

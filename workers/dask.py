@@ -1,0 +1,54 @@
+"""Scale-out backend: the same tile tasks on a Dask distributed cluster.
+
+Dask already reschedules the tasks of a worker that dies (up to distributed.scheduler.
+allowed-failures times, then KilledWorker); this adapter turns its futures into
+concurrent.futures ones so the job manager treats both backends alike.
+"""
+from __future__ import annotations
+
+from concurrent.futures import Future
+
+from distributed import Client
+
+from .local import WorkerCrashed
+from .task import TileTask, run_tile_task
+
+
+class DaskPool:
+    name = "dask"
+
+    def __init__(self, address: str, timeout: float = 30.0):
+        self.client = Client(address, timeout=timeout, set_as_default=False)
+
+    @property
+    def size(self) -> int:
+        workers = self.client.scheduler_info(n_workers=-1)["workers"].values()
+        return sum(w.get("nthreads", 1) for w in workers) or 1
+
+    def pids(self) -> list[int]:
+        return sorted(self.client.run(__import__("os").getpid).values())
+
+    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
+        # Dask runs higher priority first; break ties by fairness, older first.
+        dask_future = self.client.submit(run_tile_task, task, pure=False,
+                                         priority=(priority, -fairness))
+        out: Future = Future()
+
+        def done(f) -> None:
+            if not out.set_running_or_notify_cancel():
+                return
+            try:
+                out.set_result(f.result())
+            except Exception as err:
+                if type(err).__name__ == "KilledWorker":
+                    out.set_exception(WorkerCrashed(f"{task.describe()} killed the Dask workers "
+                                                    f"that ran it: {err}"))
+                else:
+                    out.set_exception(err)
+
+        dask_future.add_done_callback(done)
+        out._dask_future = dask_future  # keep it alive, and cancel it with ours
+        return out
+
+    def shutdown(self) -> None:
+        self.client.close()
