@@ -14,6 +14,10 @@ from .local import WorkerCrashed
 from .task import TileTask, run_tile_task
 
 
+#: Fairness numbers stay below this, so they never outrank a priority step.
+FAIRNESS_SPAN = 10**12
+
+
 class DaskPool:
     name = "dask"
 
@@ -29,9 +33,10 @@ class DaskPool:
         return sorted(self.client.run(__import__("os").getpid).values())
 
     def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
-        # Dask runs higher priority first; break ties by fairness, older first.
+        # Dask runs higher priority numbers first: rank by priority, then by fairness (lower
+        # first), as the local pool does.
         dask_future = self.client.submit(run_tile_task, task, pure=False,
-                                         priority=(priority, -fairness))
+                                         priority=priority * FAIRNESS_SPAN - fairness)
         out: Future = Future()
 
         def done(f) -> None:
@@ -47,7 +52,7 @@ class DaskPool:
                     out.set_exception(err)
 
         dask_future.add_done_callback(done)
-        out._dask_future = dask_future  # keep it alive, and cancel it with ours
+        out.add_done_callback(lambda o: dask_future.cancel() if o.cancelled() else None)
         return out
 
     def shutdown(self) -> None:

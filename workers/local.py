@@ -127,7 +127,8 @@ class LocalPool:
                     continue
                 while self._queue:
                     key, future, task, attempts = heapq.heappop(self._queue)
-                    if future.set_running_or_notify_cancel():
+                    # A retried task's future is running already; a cancelled one is skipped.
+                    if future.running() or future.set_running_or_notify_cancel():
                         w.job = (key, future, task, attempts)
                         w.conn.send(task)
                         break
@@ -165,27 +166,39 @@ class LocalPool:
 
     def _supervise(self) -> None:
         while True:
-            with self._lock:
-                if self._closed:
-                    for w in self._workers:
-                        if w.job is not None and not w.job[1].done():
-                            w.job[1].set_exception(RuntimeError("the worker pool was shut down"))
+            try:
+                if not self._supervise_once():
                     return
-            self._dispatch()
-            waitables = {self._wake_r: None}
-            for i, w in enumerate(self._workers):
-                waitables[w.process.sentinel] = ("dead", i)
-                if w.job is not None:
-                    waitables[w.conn] = ("result", i)
-            for ready in wait(list(waitables), timeout=1.0):
-                what = waitables[ready]
-                if what is None:
-                    while self._wake_r.poll():
-                        self._wake_r.recv_bytes()
-                elif what[0] == "result":
-                    self._finish(self._workers[what[1]])
-            for i, w in enumerate(self._workers):
-                if not w.process.is_alive():
+            except Exception:  # keep supervising: one bad event must not strand every task
+                traceback.print_exc()
+
+    def _supervise_once(self) -> bool:
+        """Hand out tasks, collect results, replace dead workers; False once shut down."""
+        with self._lock:
+            if self._closed:
+                for w in self._workers:
+                    if w.job is not None and not w.job[1].done():
+                        w.job[1].set_exception(RuntimeError("the worker pool was shut down"))
+                return False
+        self._dispatch()
+        waitables = {self._wake_r: None}
+        for i, w in enumerate(self._workers):
+            waitables[w.process.sentinel] = ("dead", i)
+            if w.job is not None:
+                waitables[w.conn] = ("result", i)
+        for ready in wait(list(waitables), timeout=1.0):
+            what = waitables[ready]
+            if what is None:
+                while self._wake_r.poll():
+                    self._wake_r.recv_bytes()
+            elif what[0] == "result":
+                self._finish(self._workers[what[1]])
+        for i, w in enumerate(self._workers):
+            if not w.process.is_alive():
+                try:
                     if w.job is not None and w.conn.poll():
                         self._finish(w)  # it finished its tile, then died
-                    self._replace(i)
+                except (EOFError, OSError):
+                    pass
+                self._replace(i)
+        return True

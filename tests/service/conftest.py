@@ -1,0 +1,122 @@
+"""Real servers in subprocesses and a real HTTP client."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """`paintfarm serve` (or deploy/local-cluster.sh) in its own process group."""
+
+    def __init__(self, data_dir: Path, workers: int = 2, env: dict | None = None, cluster=False):
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.data_dir = data_dir
+        self.workers = workers
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.cluster = cluster
+        self.proc = None
+        self.log = data_dir.parent / f"server-{self.port}.log"
+
+    def start(self, timeout: float = 90.0) -> "Server":
+        if self.cluster:
+            cmd = ["bash", str(ROOT / "deploy" / "local-cluster.sh"), "--scheduler-port",
+                   str(free_port()), "--service-port", str(self.port), "--data-dir",
+                   str(self.data_dir), "--workers", str(self.workers)]
+            self.env["PYTHON"] = sys.executable
+        else:
+            cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
+                   "--data-dir", str(self.data_dir), "--workers", str(self.workers),
+                   "--log-level", "warning"]
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, start_new_session=True,
+                                     stdout=open(self.log, "ab"), stderr=subprocess.STDOUT)
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited: {self.log.read_text()[-3000:]}")
+            try:
+                h = httpx.get(self.url + "/health", timeout=2)
+                if h.status_code == 200 and h.json()["workers"] >= self.workers:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        raise RuntimeError(f"server did not start: {self.log.read_text()[-3000:]}")
+
+    def client(self) -> httpx.Client:
+        return httpx.Client(base_url=self.url, timeout=30)
+
+    def kill9(self) -> None:
+        """SIGKILL the service process alone, as a crash would."""
+        self.proc.kill()
+        self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc and self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+                self.proc.wait(timeout=15)
+            except (subprocess.TimeoutExpired, ProcessLookupError):
+                pass
+        if self.proc:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+@pytest.fixture
+def make_server(tmp_path):
+    servers = []
+
+    def make(**kw) -> Server:
+        s = Server(tmp_path / f"data{len(servers)}", **kw)
+        servers.append(s)
+        return s.start()
+
+    yield make
+    for s in servers:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("svc") / "data").start()
+    yield s
+    s.stop()
+
+
+def room(width=48, height=36, spp=8, **render) -> dict:
+    scene = json.loads((ROOT / "tracer" / "scenes" / "smallpaint.json").read_text())
+    scene["render"] = {"width": width, "height": height, "spp": spp, **render}
+    return scene
+
+
+def wait_job(client: httpx.Client, job_id: str, until=("done", "failed", "canceled"),
+             timeout: float = 120.0, check=None) -> dict:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        job = client.get(f"/jobs/{job_id}").json()
+        if check and check(job):
+            return job
+        if job["status"] in until:
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id} still {job['status']} after {timeout} s: {job}")

@@ -1,0 +1,74 @@
+"""Deliberately killed processes: workers, the service itself; a real Dask cluster."""
+import os
+import signal
+import time
+
+import numpy as np
+
+from tests.service.conftest import room, wait_job
+from tests.service.test_api import direct, exr_pixels
+
+
+def test_killed_worker_tiles_run_again_and_the_image_is_unchanged(make_server, tmp_path):
+    server = make_server()
+    scene = room(96, 64, spp=48)
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": scene, "tile_size": 16}).json()
+        wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 2)
+        victim = c.get("/health").json()["worker_pids"][0]
+        os.kill(victim, signal.SIGKILL)  # mid-tile: every worker is busy during a pass
+        done = wait_job(c, job["id"])
+        assert done["status"] == "done", done
+        pids = c.get("/health").json()["worker_pids"]
+        assert victim not in pids and len(pids) == 2
+        img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
+    assert np.array_equal(img, direct(scene))
+
+
+def test_a_tile_that_kills_workers_fails_its_job_alone(make_server):
+    server = make_server(env={"PAINTFARM_FAULT_KILL_TILE": "40x40@16,16"})
+    with server.client() as c:
+        bad = c.post("/jobs", json={"scene": room(40, 40, spp=4), "tile_size": 16}).json()
+        good = c.post("/jobs", json={"scene": room(32, 32, spp=4), "tile_size": 16}).json()
+        bad, good = wait_job(c, bad["id"]), wait_job(c, good["id"])
+        assert bad["status"] == "failed" and bad["stop_reason"] == "failed"
+        assert "tile at (16, 16)" in bad["error"] and "killed 3 worker processes" in bad["error"]
+        assert good["status"] == "done"
+        after = c.post("/jobs", json={"scene": room(16, 16, spp=2)}).json()
+        assert wait_job(c, after["id"])["status"] == "done"  # the pool survived
+
+
+def test_killed_service_resumes_from_its_last_pass(make_server, tmp_path):
+    server = make_server()
+    scene = room(64, 64, spp=400)
+    with server.client() as c:
+        finished = c.post("/jobs", json={"scene": room(16, 16, spp=4)}).json()
+        wait_job(c, finished["id"])
+        job = c.post("/jobs", json={"scene": scene, "tile_size": 32}).json()
+        before = wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 4)
+    server.kill9()
+    time.sleep(0.5)
+    server.start()
+    with server.client() as c:
+        resumed = c.get(f"/jobs/{job['id']}").json()
+        assert resumed["status"] in ("queued", "running", "done")
+        assert resumed["progress"]["spp_done"] >= before["progress"]["spp_done"]
+        done = wait_job(c, job["id"], timeout=180)
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 400
+        img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
+        old = c.get(f"/jobs/{finished['id']}").json()  # nothing finished is lost
+        assert old["status"] == "done"
+        assert c.get(f"/jobs/{finished['id']}/image.png").status_code == 200
+    assert np.array_equal(img, direct(scene))
+
+
+def test_dask_cluster_gives_the_same_image(make_server, tmp_path):
+    server = make_server(cluster=True, workers=2)
+    scene = room(48, 40, spp=10)
+    with server.client() as c:
+        assert c.get("/health").json()["backend"] == "dask"
+        job = c.post("/jobs", json={"scene": scene, "tile_size": 16}).json()
+        done = wait_job(c, job["id"], timeout=180)
+        assert done["status"] == "done", done
+        img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
+    assert np.array_equal(img, direct(scene))
