@@ -5,7 +5,8 @@ holds that set's constants into the cache folder and import it; Numba freezes mo
 compile-time constants, so LLVM deletes every branch on an absent feature. Each variant is a real
 file, so Numba's own on-disk cache (cache=True) works for it: a second process loads the compiled
 machine code instead of compiling. The file name carries a hash of the template's text, so an
-edited template can never be served stale.
+edited template can never be served stale; the folder itself is versioned by every kernel
+source (tracer.cache).
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .cache import cache_dir
 from .compile import Features
 
 TEMPLATE = Path(__file__).parent / "kernels" / "integrator.py"
@@ -24,12 +26,6 @@ _FEATURE_BLOCK = re.compile(r"# --- features:.*?# --- end features ---", re.S)
 _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFFUSE",
           "mirror": "HAS_MIRROR", "glass": "HAS_GLASS", "emission": "HAS_EMISSION", "nee": "HAS_NEE"}
 _loaded: dict[Features, object] = {}
-
-
-def cache_dir() -> Path:
-    """PAINTFARM_CACHE_DIR, else ~/.cache/paintfarm/kernels."""
-    root = os.environ.get("PAINTFARM_CACHE_DIR")
-    return Path(root) if root else Path.home() / ".cache" / "paintfarm" / "kernels"
 
 
 def variant_source(features: Features) -> str:

@@ -14,6 +14,8 @@ INF = math.inf
 @kernel
 def sphere_roots(cx, cy, cz, radius, o, d):
     """Both ray parameters where the ray meets the sphere, ascending; (inf, inf) on a miss.
+    (No early exit for spheres behind the ray: that branch mispredicts often enough to cost
+    ~10% of the whole render, measured with bench/vs_cpp.sh.)
 
     The discriminant is r^2 - |f - (f.d) d|^2 rather than (f.d)^2 - (|f|^2 - r^2): the same
     number, but without the cancellation that loses small, distant spheres (Ray Tracing Gems,
@@ -21,15 +23,15 @@ def sphere_roots(cx, cy, cz, radius, o, d):
     """
     f = sub(o, (cx, cy, cz))
     b = dot(f, d)
-    closest = madd(f, d, -b)
     r2 = radius * radius
+    c = dot(f, f) - r2
+    closest = madd(f, d, -b)
     disc = r2 - dot(closest, closest)
     if disc < 0.0:
         return INF, INF
     q = -b - math.copysign(math.sqrt(disc), b)
     if q == 0.0:
         return INF, INF
-    c = dot(f, f) - r2
     t0 = c / q
     if t0 < q:
         return t0, q
