@@ -47,11 +47,14 @@ def cmd_render(args) -> None:
     from workers.farm import render_image, warm_pool
 
     scene = _load(args)
-    if args.pixel is not None:
-        from .replay import replay
-        replay(scene, args.pixel, args.sample or 0)
-        return
     compiled = compile_scene(scene)
+    if args.pixel is not None:
+        from tracer import replay
+        try:
+            print(replay(compiled, *args.pixel, args.sample or 0).format())
+        except ValueError as err:
+            sys.exit(f"--pixel/--sample: {err}")
+        return
     for w in compiled.warnings:
         print(f"warning: {w}", file=sys.stderr)
     pool = LocalPool(_workers(args.workers))

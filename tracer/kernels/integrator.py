@@ -37,6 +37,9 @@ HAS_NEE = True
 # --- end features ---
 
 INF = math.inf
+#: Columns of a path log row: depth, object id, t, hit point (3), material kind, throughput
+#: before scattering (3), radiance so far (3).
+LOG_FIELDS = 13
 
 
 @kernel
@@ -122,8 +125,11 @@ def next_event(geometry, materials, o, n, hit, inside, albedo, dmode, u_choice, 
 
 
 @kernel
-def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sample_index):
-    """Radiance along the camera ray direction d; returns (radiance, rays traced)."""
+def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sample_index, log):
+    """Radiance along the camera ray direction d; returns (radiance, rays traced).
+
+    log: (n, LOG_FIELDS) array; the first n vertices of the path are written to it (for replay
+    of a single sample); pass an empty one when rendering."""
     spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
     kind, albedos, emissions, iors, fresnels, emissive = materials
     sampler = iparams[codes.I_SAMPLER]
@@ -139,6 +145,9 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
     leaving = -1
     inward = False
     bsdf_pdf = 0.0  # density of the diffuse sample that made this ray; 0 after camera/specular
+    # The n^2 radiance scaling of refraction, undone for roulette decisions: inside glass the
+    # throughput drops by 1/n^2 only to come back on the way out (pbrt-v4's etaScale).
+    eta_scale = 1.0
     rays = 0
     for depth in range(iparams[codes.I_MAX_DEPTH]):
         dim = C.DIM_FIRST_BOUNCE + depth * C.DIMS_PER_BOUNCE
@@ -151,7 +160,7 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
                     break
                 throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
             else:
-                q = min(1.0, max_component(throughput))
+                q = min(1.0, max_component(throughput) * eta_scale)
                 if u >= q:
                     break
                 throughput = scale(throughput, 1.0 / q)
@@ -164,7 +173,10 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
         p = madd(o, d, t)
         if HAS_SPHERES and hit < ns:
             m = sphere_material[hit]
-            n = scale(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])), 1.0 / spheres[hit, 3])
+            # Normalise rather than divide by the radius (the lecture's shortcut): p is off the
+            # surface by rounding, a non-unit normal makes a non-unit reflected direction, and
+            # along a long chain of reflections inside glass that error compounds exponentially.
+            n = normalize(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])))
         else:
             m = plane_material[hit - ns]
             n = (planes[hit - ns, 0], planes[hit - ns, 1], planes[hit - ns, 2])
@@ -177,6 +189,11 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
                 w = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
             e = emissions[m]
             radiance = madd(radiance, mul(throughput, (e[0], e[1], e[2])), w)
+        if depth < log.shape[0]:
+            row = (float(depth), float(hit), t, p[0], p[1], p[2], float(kind[m]),
+                   throughput[0], throughput[1], throughput[2], radiance[0], radiance[1], radiance[2])
+            for k in range(LOG_FIELDS):
+                log[depth, k] = row[k]
 
         # Scatter. nf is the normal on the side the ray arrived from.
         entering = dot(d, n) < 0.0
@@ -219,6 +236,7 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
                 d = normalize(refract(d, nf, eta, cos_i, cos_t))
                 # Radiance is n^2-scaled across the interface (pbrt's non-symmetric scattering).
                 throughput = scale(throughput, eta * eta)
+                eta_scale /= eta * eta
             o = spawn(p, n, t, d)
             bsdf_pdf = 0.0
 
@@ -243,6 +261,7 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
     seed_hash = np.uint64(iparams[codes.I_SEED_KEY])
     rays = 0
     invalid = 0
+    no_log = np.empty((0, LOG_FIELDS))
     for j in range(h):
         py = y0 + j
         for i in range(w):
@@ -253,7 +272,8 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
                 ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
                 uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
                 d = camera_direction(fparams, width, height, px + ux, py + uy)
-                value, r = trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s)
+                value, r = trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s,
+                                      no_log)
                 rays += r
                 # Drop and record invalid samples: nothing non-finite or negative reaches the film.
                 ok = True
@@ -273,3 +293,17 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
                     sum_sq[j, i, c] += value[c] * value[c]
                 count[j, i] += 1
     return rays, invalid
+
+
+@kernel
+def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
+    """Sample s of pixel (px, py) exactly as render_tile_kernel computes it, with its path
+    written to log. Returns (radiance, rays)."""
+    width = iparams[codes.I_WIDTH]
+    pix_key = pixel_key(np.uint64(iparams[codes.I_SEED_KEY]), py * width + px)
+    smp_key = sample_key(pix_key, s)
+    sampler = iparams[codes.I_SAMPLER]
+    ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
+    uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
+    d = camera_direction(fparams, width, iparams[codes.I_HEIGHT], px + ux, py + uy)
+    return trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s, log)
