@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -42,9 +43,9 @@ def _workers(n: int | None) -> int:
 def cmd_render(args) -> None:
     from tqdm import tqdm
 
-    from tracer import compile_scene, tile_grid, write_image
+    from tracer import compile_scene, pass_schedule, tile_grid, warm_up, write_image
     from workers import LocalPool
-    from workers.farm import render_image, warm_pool
+    from workers.farm import render_progressive, warm_pool
 
     scene = _load(args)
     compiled = compile_scene(scene)
@@ -58,12 +59,26 @@ def cmd_render(args) -> None:
     for w in compiled.warnings:
         print(f"warning: {w}", file=sys.stderr)
     pool = LocalPool(_workers(args.workers))
+    schedule = pass_schedule(compiled.spp)
+    independent = scene.render.sampler == "random"
+    curve = []
+
+    def record(film, seconds) -> bool:
+        curve.append((seconds, film.spp_done, film.estimated_relmse(independent),
+                      film.estimated_rmse(independent)))
+        return False
+
     try:
-        compile_s = warm_pool(pool, compiled)
+        t0 = time.perf_counter()
+        warm_up(compiled)  # compile once here; the workers then load it from the disk cache
+        warm_pool(pool, compiled)
+        compile_s = time.perf_counter() - t0
         tiles = tile_grid(compiled.width, compiled.height, args.tile_size)
         t0 = time.perf_counter()
-        with tqdm(total=len(tiles), unit="tile", desc="render", disable=args.quiet) as bar:
-            film = render_image(compiled, pool, args.tile_size, on_tile=lambda r: bar.update())
+        with tqdm(total=len(tiles) * len(schedule), unit="tile", desc="render",
+                  disable=args.quiet) as bar:
+            film = render_progressive(compiled, pool, args.tile_size, schedule, on_pass=record,
+                                      on_tile=lambda r: bar.update())
         seconds = time.perf_counter() - t0
     finally:
         pool.shutdown()
@@ -73,6 +88,13 @@ def cmd_render(args) -> None:
           f"{pool.size} workers")
     print(f"time {seconds:.2f} s (+{compile_s:.2f} s kernel load), {samples / seconds:,.0f} samples/s, "
           f"{film.rays / seconds:,.0f} rays/s, invalid samples {film.invalid}")
+    print("convergence (estimated from the film's own variance):")
+    print(f"  {'elapsed_s':>9}  {'spp':>6}  {'relmse':>10}  {'rmse':>10}")
+    for el, spp, rel, rmse in curve:
+        if math.isfinite(rel):
+            print(f"  {el:9.3f}  {spp:6d}  {rel:10.4g}  {rmse:10.4g}")
+        else:  # one sample, or one per half: no variance to estimate yet
+            print(f"  {el:9.3f}  {spp:6d}  {'-':>10}  {'-':>10}")
     for x, y, s in film.invalid_samples:
         print(f"  invalid sample at pixel ({x}, {y}), sample {s}: replay with "
               f"paintfarm render ... --pixel {x},{y} --sample {s}")
@@ -161,6 +183,18 @@ def cmd_submit(args) -> None:
             print(f"wrote {args.output}")
 
 
+def cmd_convergence(args) -> None:
+    from .convergence import run, table, write_outputs
+    from .convergence import CONFIGS
+    configs = [c for c in CONFIGS if args.configs == "all" or c[0].split(" ")[0].rstrip(":") in
+               args.configs.split(",")]
+    curves = run(args.scene, args.reference, args.reference_variance, args.workers or 2,
+                 args.seconds, args.tile_size, args.max_spp, configs)
+    write_outputs(curves, args.output_dir, args.workers or 2)
+    print(table(curves, args.workers or 2))
+    print(f"wrote {args.output_dir}/convergence.csv, convergence.md, convergence.png")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from tracer.constants import DEFAULT_TILE_SIZE
     p = argparse.ArgumentParser(prog="paintfarm", description="A render job service for path tracing.")
@@ -189,6 +223,19 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(b)
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_bench)
+
+    cv = sub.add_parser("convergence", help="error against run time, per configuration")
+    cv.add_argument("scene", nargs="?", default=None)
+    cv.add_argument("--reference", required=True, help="REF.exr or REF.npy (linear, same size)")
+    cv.add_argument("--reference-variance", help="REF.var.npy: the reference's own variance")
+    cv.add_argument("--workers", type=int, default=2)
+    cv.add_argument("--seconds", type=float, default=20.0, help="time budget per configuration")
+    cv.add_argument("--max-spp", type=int, default=4096)
+    cv.add_argument("--tile-size", type=int, default=DEFAULT_TILE_SIZE)
+    cv.add_argument("-o", "--output-dir", default="convergence")
+    cv.add_argument("--configs", default="all",
+                    help="comma list of: lecture, default, sampler, uniform, path (or all)")
+    cv.set_defaults(func=cmd_convergence)
 
     sv = sub.add_parser("serve", help="run the HTTP render service")
     sv.add_argument("--host", default=None, help="default 127.0.0.1")

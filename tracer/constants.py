@@ -54,6 +54,15 @@ INVALID_RECORDS_PER_TILE = 8
 # --- Error metric -------------------------------------------------------------------------------
 #: relMSE = mean (I - R)^2 / (R^2 + RELMSE_EPSILON), as in the issues and in Mitsuba's tools.
 RELMSE_EPSILON = 0.01
+#: Without a reference, the film estimates relMSE as mean Var / (R~^2 + eps), where R~ stands in
+#: for the unknown converged image: max(3x3 median, ESTIMATE_BOX_WEIGHT x 5x5 box mean) of the
+#: current image. The noisy image itself is no stand-in: a firefly inflates its own denominator
+#: and hides its error (estimates 3-10x too low). Calibrated on the smallpaint room against the
+#: Mitsuba reference: estimate / true error within 0.84-1.27 from 4 to 64 spp, every sampler,
+#: path and nee (tests/tracer/test_convergence.py keeps it so).
+ESTIMATE_MEDIAN_SIZE = 3
+ESTIMATE_BOX_SIZE = 5
+ESTIMATE_BOX_WEIGHT = 0.75
 
 # --- Scene limits (validation) ------------------------------------------------------------------
 #: Emission above this is rejected: its square (the film's second moment) must stay finite.

@@ -76,9 +76,10 @@ class Film:
         return np.where(nb > 0, (a - b) ** 2 / 4.0, np.inf)
 
     def estimated_relmse(self, independent_samples: bool = True) -> float:
-        mean = self.image()
+        """relMSE of the current image estimated from its own variance (see constants)."""
+        stand_in = robust_mean(self.image())
         var = self.variance_of_mean(independent_samples)
-        return float(np.mean(var / (mean * mean + C.RELMSE_EPSILON)))
+        return float(np.mean(var / (stand_in * stand_in + C.RELMSE_EPSILON)))
 
     def estimated_rmse(self, independent_samples: bool = True) -> float:
         return float(np.sqrt(np.mean(self.variance_of_mean(independent_samples))))
@@ -101,6 +102,38 @@ class Film:
             state = TileState(z["sum_a"], z["sum_b"], z["sum_sq"], z["count"])
             return cls(w, h, state, rays, invalid, [tuple(map(int, r)) for r in z["invalid_samples"]],
                        spp_done, passes_done)
+
+
+def _box_mean(img: np.ndarray, size: int) -> np.ndarray:
+    """Mean over a size x size window (edges replicated), by summed-area table."""
+    r = size // 2
+    p = np.pad(img, ((r + 1, r), (r + 1, r), (0, 0)), mode="edge")
+    p[0, :] = 0.0
+    p[:, 0] = 0.0
+    sat = p.cumsum(0).cumsum(1)
+    h, w = img.shape[:2]
+    total = sat[size:size + h, size:size + w] - sat[:h, size:size + w] - sat[size:size + h, :w] + sat[:h, :w]
+    return total / (size * size)
+
+
+def _median(img: np.ndarray, size: int, rows_per_block: int = 128) -> np.ndarray:
+    """Median over a size x size window (edges replicated), a block of rows at a time so the
+    stack of shifted copies stays small for big images."""
+    r = size // 2
+    p = np.pad(img, ((r, r), (r, r), (0, 0)), mode="edge")
+    h, w = img.shape[:2]
+    out = np.empty_like(img)
+    for y in range(0, h, rows_per_block):
+        n = min(rows_per_block, h - y)
+        stack = np.stack([p[y + i:y + i + n, j:j + w] for i in range(size) for j in range(size)])
+        out[y:y + n] = np.median(stack, axis=0)
+    return out
+
+
+def robust_mean(img: np.ndarray) -> np.ndarray:
+    """A stand-in for the converged image, robust to fireflies (see constants)."""
+    return np.maximum(_median(img, C.ESTIMATE_MEDIAN_SIZE),
+                      C.ESTIMATE_BOX_WEIGHT * _box_mean(img, C.ESTIMATE_BOX_SIZE))
 
 
 def relmse(image: np.ndarray, reference: np.ndarray, reference_variance: np.ndarray | None = None) -> float:

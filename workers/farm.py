@@ -24,14 +24,33 @@ def warm_pool(pool: LocalPool, scene: CompiledScene) -> float:
 
 def render_image(scene: CompiledScene, pool: LocalPool, tile_size: int, spp: int | None = None,
                  on_tile: Callable[[TileResult], None] | None = None) -> Film:
-    """All tiles, spp samples each (default the scene's), largest work first."""
-    spp = scene.spp if spp is None else spp
+    """All tiles, spp samples each (default the scene's), in one pass."""
+    return render_progressive(scene, pool, tile_size, [scene.spp if spp is None else spp],
+                              on_tile=on_tile)
+
+
+def render_progressive(scene: CompiledScene, pool: LocalPool, tile_size: int,
+                       schedule: list[int],
+                       on_pass: Callable[[Film, float], bool] | None = None,
+                       on_tile: Callable[[TileResult], None] | None = None) -> Film:
+    """Passes of schedule[k] spp over every tile, each continuing the film's sums. After each
+    pass on_pass(film, seconds of rendering so far) may return True to stop early."""
     film = Film(scene.width, scene.height)
     tiles = tile_grid(scene.width, scene.height, tile_size)
-    futures = [pool.submit(TileTask(scene, r, 0, spp), fairness=k) for k, r in enumerate(tiles)]
-    for f in as_completed(futures):
-        result = f.result()
-        film.store(result)
-        if on_tile:
-            on_tile(result)
+    seconds = 0.0
+    for n in schedule:
+        start = film.spp_done
+        t0 = time.perf_counter()
+        futures = [pool.submit(TileTask(scene, r, start, n, film.tile_state(r) if start else None),
+                               fairness=k) for k, r in enumerate(tiles)]
+        for f in as_completed(futures):
+            result = f.result()
+            film.store(result)
+            if on_tile:
+                on_tile(result)
+        seconds += time.perf_counter() - t0
+        film.spp_done += n
+        film.passes_done += 1
+        if on_pass and on_pass(film, seconds):
+            break
     return film
