@@ -38,7 +38,8 @@ def render(sc, spp=None, tile_size=None, passes=None) -> Film:
 
 
 def zscore(film: Film, expected: float, independent=True) -> float:
-    """z of the image mean (all pixels and channels) against expected."""
+    """z of the image mean (all pixels and channels) against expected. Channels are treated as
+    fully correlated (they share every path), which errs on the side of a smaller z."""
     mean = film.image().mean()
-    var = film.variance_of_mean(independent).mean() / film.image()[..., 0].size / 3
+    var = film.variance_of_mean(independent).mean() / film.image()[..., 0].size
     return float((mean - expected) / np.sqrt(var))

@@ -211,7 +211,9 @@ def dielectrics() -> list[Result]:
 
 
 # 6 ----------------------------------------------------------------------------------------------
-def stiff_furnace(spp: int = 16, size: int = 8) -> list[Result]:
+def stiff_furnace(spp: int = 16, size: int = 8, rel_tol: float = 0.05) -> list[Result]:
+    """Albedo 0.999: paths of ~1000 bounces, per-sample sd ~ mean, so a 1% check needs ~10^5
+    samples: the default run checks 5% and a z-test, the slow sweep 1%."""
     rho, le = 0.999, 1.0
     sc = furnace(rho, emission=le, sampler="random", spp=spp, width=size, height=size)
     f = render(sc)
@@ -219,10 +221,15 @@ def stiff_furnace(spp: int = 16, size: int = 8) -> list[Result]:
     expected = le / (1 - rho)
     n = f.state.count[..., None]
     per_sample_sd = float(np.sqrt(np.mean(f.state.sum_sq / n - f.image() ** 2)))
-    out = [Result("6a. furnace albedo 0.999, throughput roulette", "mean within 1% of Le/(1-rho) = 1000; "
-                  "per-sample spread ~ geometric (sd/mean <= 1.5)",
-                  f"mean {mean:.2f} ({100 * (mean / expected - 1):+.2f}%), per-sample sd/mean "
-                  f"{per_sample_sd / mean:.2f}", abs(mean / expected - 1) < 0.01 and per_sample_sd / mean <= 1.5)]
+    # Channels of a grey furnace are the same samples: no sqrt(3) from averaging them.
+    sigma = float(np.sqrt(f.variance_of_mean().mean() / (size * size)))
+    z = (mean - expected) / sigma
+    out = [Result(f"6a. furnace albedo 0.999, throughput roulette, {size * size * spp} samples",
+                  f"mean = Le/(1-rho) = 1000 within {100 * rel_tol:g}% and |z| < 4; per-sample "
+                  "sd/mean <= 1.5 (geometric path length)",
+                  f"mean {mean:.2f} ({100 * (mean / expected - 1):+.2f}%, z = {z:+.2f}, sigma "
+                  f"{100 * sigma / expected:.2f}%), per-sample sd/mean {per_sample_sd / mean:.2f}",
+                  abs(mean / expected - 1) < rel_tol and abs(z) < 4 and per_sample_sd / mean <= 1.5)]
     warn = compile_scene(furnace(0.96, russian_roulette={"mode": "fixed"})).warnings
     ok_warn = compile_scene(furnace(0.9, russian_roulette={"mode": "fixed"})).warnings
     out.append(Result("6b. fixed roulette (survival 0.9) above albedo 0.949",
@@ -383,4 +390,4 @@ def slow_cases():
     """The report's bigger sweeps: more rays, pixels and samples."""
     return [lambda: large_sphere(5000), lambda: small_far_sphere(100000),
             lambda: scale_invariance(spp=128, size=64), lambda: giant_sphere_walls(spp=128, size=64),
-            lambda: stiff_furnace(spp=64, size=16)]
+            lambda: stiff_furnace(spp=64, size=48, rel_tol=0.01)]

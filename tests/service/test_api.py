@@ -160,3 +160,14 @@ def test_limits_and_unknown_jobs(server):
         assert c.get("/health").json()["status"] == "ok"  # still serving after all of it
         assert c.get("/docs").status_code == 200
         assert "/jobs" in c.get("/openapi.json").json()["paths"]
+
+
+def test_infinite_variance_roulette_is_warned_about(server):
+    furnace = {"objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 5.0, "material": {
+        "type": "diffuse", "albedo": 0.96, "emission": 1.0}}],
+        "render": {"width": 8, "height": 8, "spp": 2, "russian_roulette": {"mode": "fixed"}}}
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": furnace}).json()
+        assert any("infinite variance" in w for w in job["warnings"]), job["warnings"]
+        furnace["render"]["russian_roulette"]["mode"] = "throughput"
+        assert c.post("/jobs", json={"scene": furnace}).json()["warnings"] == []
