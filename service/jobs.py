@@ -12,7 +12,7 @@ import threading
 import time
 import traceback
 import uuid
-from concurrent.futures import CancelledError, as_completed
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -236,69 +236,102 @@ class JobManager:
                 self._finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
 
     def _render_passes(self, job: Job, compiled) -> None:
+        """Render the remaining passes. A tile starts its next pass as soon as its own previous
+        pass is back (it continues that result's sums), so the pool never idles at a pass
+        boundary waiting for the slowest tile; passes still land in the film whole and in order.
+        A tile runs at most one pass ahead of the last one landed (less work lost to a stop)."""
         rec = job.record
         schedule = self._schedule(rec["spp_target"])
         tiles = tile_grid(compiled.width, compiled.height, rec["tile_size"])
-        independent = job.scene.render.sampler == "random"
         pixels = compiled.width * compiled.height
-        while rec["spp_done"] < rec["spp_target"]:
-            if job.cancel.is_set():
-                if not self._stopping.is_set():
-                    self._finish(job, JobStatus.canceled, StopReason.canceled)
-                return
-            n = schedule[min(rec["passes_done"], len(schedule) - 1)]
-            n = min(n, rec["spp_target"] - rec["spp_done"])
-            n = self._fit_time_limit(rec, n, pixels)
-            start = rec["spp_done"]
-            job.tiles_done, job.tiles_total, job.pass_spp = 0, len(tiles), n
-            t0 = time.perf_counter()
-            futures = [self.backend.submit(TileTask(compiled, r, start, n, job.film.tile_state(r)
-                                                    if start else None, job.id),
-                                           priority=rec["priority"], fairness=self._next_fairness())
-                       for r in tiles]
-            results = []
-            try:
-                for f in as_completed(futures):
-                    if job.cancel.is_set():
-                        break
-                    results.append(f.result())
-                    job.tiles_done += 1
-                    self._changed(job)
-            except (CancelledError, Exception):
-                for f in futures:
-                    f.cancel()
-                raise
-            if job.cancel.is_set():
-                for f in futures:
-                    f.cancel()
-                continue
-            seconds = time.perf_counter() - t0
-            with job.lock:
-                for r in results:
-                    job.film.store(r)
-                job.film.spp_done, job.film.passes_done = start + n, rec["passes_done"] + 1
-                self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
-                job.film.save(self.store.film_path(job.id))
-                job.film_version += 1
-                film = job.film
-                rec.update(spp_done=start + n, passes_done=rec["passes_done"] + 1,
-                           elapsed_s=rec["elapsed_s"] + seconds, samples=film.samples,
-                           rays=film.rays, invalid_samples=film.invalid,
-                           invalid_sample_records=[list(s) for s in film.invalid_samples],
-                           image_at=_now())
-                rel = film.estimated_relmse(independent)
-                rec["convergence"].append({
-                    "elapsed_s": round(rec["elapsed_s"], 4), "spp": rec["spp_done"],
-                    "relmse": rel if math.isfinite(rel) else None,
-                    "rmse": film.estimated_rmse(independent) if math.isfinite(rel) else None})
-            rec["passes_total"] = rec["passes_done"] + len(schedule[rec["passes_done"]:]) \
-                if rec["spp_done"] < rec["spp_target"] else rec["passes_done"]
-            self._changed(job, persist=True)
-            reason = self._stop_rule(rec)
-            if reason:
-                self._finish(job, JobStatus.done, reason)
-                return
+        first_pass, first_spp = rec["passes_done"], rec["spp_done"]
+        sizes: list[int] = []      # spp of pass first_pass + j
+        staged: list[dict] = []    # results of pass first_pass + j, by tile index
+        parked: dict[int, object] = {}  # tiles two passes ahead of the film, waiting to chain
+        futures: dict = {}
+
+        def open_pass() -> bool:
+            start = first_spp + sum(sizes)
+            if start >= rec["spp_target"]:
+                return False
+            n = schedule[min(first_pass + len(sizes), len(schedule) - 1)]
+            sizes.append(self._fit_time_limit(rec, min(n, rec["spp_target"] - start), pixels))
+            staged.append({})
+            return True
+
+        def submit(j: int, i: int, state) -> None:
+            task = TileTask(compiled, tiles[i], first_spp + sum(sizes[:j]), sizes[j], state, job.id)
+            f = self.backend.submit(task, priority=rec["priority"], fairness=self._next_fairness())
+            futures[f] = (j, i)
+
+        open_pass()
+        for i, r in enumerate(tiles):
+            submit(0, i, job.film.tile_state(r) if first_spp else None)
+        landed = 0
+        last_land = time.perf_counter()
+        try:
+            while futures and not job.cancel.is_set():
+                job.tiles_done, job.tiles_total, job.pass_spp = \
+                    len(staged[landed]), len(tiles), sizes[landed]
+                done, _ = wait(list(futures), timeout=0.5, return_when=FIRST_COMPLETED)
+                for f in done:
+                    j, i = futures.pop(f)
+                    result = f.result()
+                    staged[j][i] = result
+                    if j > landed:
+                        parked[i] = result  # chains once pass `landed` is in the film
+                    elif j + 1 < len(sizes) or open_pass():
+                        submit(j + 1, i, result.state)
+                self._changed(job)
+                while landed < len(staged) and len(staged[landed]) == len(tiles):
+                    now = time.perf_counter()
+                    self._land_pass(job, staged[landed].values(), sizes[landed], now - last_land)
+                    staged[landed] = {}
+                    last_land = now
+                    landed += 1
+                    reason = self._stop_rule(rec)
+                    if reason:
+                        self._finish(job, JobStatus.done, reason)
+                        return
+                    for i, result in parked.items():
+                        if landed + 1 < len(sizes) or open_pass():
+                            submit(landed + 1, i, result.state)
+                    parked.clear()
+        finally:
+            for f in futures:
+                f.cancel()
+        if job.cancel.is_set():
+            if not self._stopping.is_set():
+                self._finish(job, JobStatus.canceled, StopReason.canceled)
+            return
         self._finish(job, JobStatus.done, StopReason.spp)
+
+    def _land_pass(self, job: Job, results, n: int, seconds: float) -> None:
+        """Put one whole pass into the film, persist film and record, add a convergence point."""
+        rec = job.record
+        independent = job.scene.render.sampler == "random"
+        with job.lock:
+            film = job.film
+            for r in results:
+                film.store(r)
+            film.spp_done, film.passes_done = rec["spp_done"] + n, rec["passes_done"] + 1
+            self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
+            film.save(self.store.film_path(job.id))
+            job.film_version += 1
+            rec.update(spp_done=film.spp_done, passes_done=film.passes_done,
+                       elapsed_s=rec["elapsed_s"] + seconds, samples=film.samples,
+                       rays=film.rays, invalid_samples=film.invalid,
+                       invalid_sample_records=[list(s) for s in film.invalid_samples],
+                       image_at=_now())
+            rel = film.estimated_relmse(independent)
+            finite = math.isfinite(rel)
+            rec["convergence"].append({
+                "elapsed_s": round(rec["elapsed_s"], 4), "spp": rec["spp_done"],
+                "relmse": rel if finite else None,
+                "rmse": film.estimated_rmse(independent) if finite else None})
+        remaining = self._schedule(rec["spp_target"])[rec["passes_done"]:]
+        rec["passes_total"] = rec["passes_done"] + (len(remaining) if rec["spp_done"] < rec["spp_target"] else 0)
+        self._changed(job, persist=True)
 
     @staticmethod
     def _fit_time_limit(rec: dict, n: int, pixels: int) -> int:
