@@ -10,7 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from tracer.scene import _path as scene_path
+from tracer import error_path as scene_path
 
 
 def problem(status: int, lines: list[str]) -> JSONResponse:

@@ -29,6 +29,15 @@ class Result:
     passed: bool
 
 
+def _first_error(data) -> str:
+    """The first validation error of a scene, or "accepted"."""
+    try:
+        parse_scene(data)
+        return "accepted"
+    except SceneError as err:
+        return err.errors[0]
+
+
 def _unit(v):
     v = np.asarray(v, float)
     return tuple(v / np.linalg.norm(v))
@@ -200,11 +209,7 @@ def dielectrics() -> list[Result]:
     out.append(Result("5d. grazing incidence (cos down to 0 and 1e-300)",
                       "F finite in [0, 1], F -> 1 at grazing", f"finite {finite}, 1 - F at cos<=1e-8: {worst:.1e}",
                       finite and worst < 1e-6))
-    try:
-        parse_scene({"materials": {"g": {"type": "glass", "ior": 0}}})
-        rejected = "accepted"
-    except SceneError as err:
-        rejected = err.errors[0]
+    rejected = _first_error({"materials": {"g": {"type": "glass", "ior": 0}}})
     out.append(Result("5e. ior <= 0", "rejected at load, naming the field", rejected,
                       rejected.startswith("materials.g.ior: must be > 0")))
     return out
@@ -255,11 +260,7 @@ def emission_extremes() -> list[Result]:
                       f"finite {finite}, max {f.image().max():.3g}, max sum of squares {s.sum_sq.max():.3g}",
                       finite and f.invalid == 0))
     room["materials"]["lamp"]["emission"] = 1e300
-    try:
-        parse_scene(room)
-        msg = "accepted"
-    except SceneError as err:
-        msg = err.errors[0]
+    msg = _first_error(room)
     out.append(Result("7c. emission 1e300", "rejected with a clear message", msg,
                       msg.startswith("materials.lamp.emission: emission must be <= 1e+100")))
     return out

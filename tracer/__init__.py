@@ -7,10 +7,10 @@ from .compile import CompiledScene, Features, compile_scene
 from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
 from .replay import Replay, replay
-from .scene import Scene, SceneError, builtin_scenes, load_scene, parse_scene
+from .scene import Scene, SceneError, builtin_scenes, error_path, load_scene, parse_scene
 from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile_grid, warm_up
 
 __all__ = ["CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
-           "load_scene", "parse_scene", "Rect", "TileResult", "TileState", "pass_schedule",
+           "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
            "render_tile", "tile_grid", "warm_up", "Replay", "replay"]

@@ -223,7 +223,8 @@ class Scene(_Strict):
 _HIDDEN_LOC = ("sphere", "plane", "diffuse", "mirror", "glass", "name", "inline")
 
 
-def _path(loc: tuple) -> str:
+def error_path(loc: tuple) -> str:
+    """A pydantic error location as the user's field path: objects[3].material.ior."""
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -254,7 +255,7 @@ def format_errors(err: ValidationError) -> list[str]:
     for e in err.errors():
         rule = _RULES.get(e["type"])
         msg = rule.format(**e.get("ctx", {})) if rule else e["msg"].removeprefix("Value error, ")
-        path = _path(e["loc"])
+        path = error_path(e["loc"])
         named = _SELF_NAMED.match(msg) if e["type"] == "value_error" else None
         if named:
             head, msg = named.groups()

@@ -91,10 +91,6 @@ class LocalPool:
         self._wake()
         return future
 
-    def pending(self) -> int:
-        with self._lock:
-            return len(self._queue) + sum(w.job is not None for w in self._workers)
-
     def shutdown(self) -> None:
         with self._lock:
             self._closed = True

@@ -137,3 +137,9 @@ def test_samples_depend_only_on_seed_pixel_index_dimension():
     d = sample_dim(codes.SAMPLER_RANDOM, *_keys(1, 6, 9), 9, 3)
     e = sample_dim(codes.SAMPLER_RANDOM, *_keys(1, 5, 9), 9, 4)
     assert a == b and len({a, c, d, e}) == 4
+
+
+def test_python_and_kernel_seed_hash_agree():
+    from tracer.compile import seed_key as python_seed_key
+    for seed in (0, 1, 12345, 2**63 - 1):
+        assert python_seed_key(seed) == int(seed_key(seed))
