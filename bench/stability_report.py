@@ -35,8 +35,8 @@ def main() -> None:
             t0 = time.perf_counter()
             for r in fn():
                 failed += not r.passed
-                cell = r.measured.replace("|", "\\|")
-                lines.append(f"| {r.case} | {r.expected} | {cell} | {'pass' if r.passed else '**FAIL**'} |")
+                case, expected, measured = (t.replace("|", "\\|") for t in (r.case, r.expected, r.measured))
+                lines.append(f"| {case} | {expected} | {measured} | {'pass' if r.passed else '**FAIL**'} |")
             print(f"{getattr(fn, '__name__', 'sweep')}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         lines.append("")
     lines += ["## Fixes these cases called for", "",
