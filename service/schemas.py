@@ -66,4 +66,5 @@ class Health(BaseModel):
     backend: str
     workers: int
     worker_pids: list[int]
+    worker_restarts: int = Field(description="worker processes replaced after dying")
     jobs: dict[str, int]

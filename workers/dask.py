@@ -20,6 +20,8 @@ FAIRNESS_SPAN = 10**12
 
 class DaskPool:
     name = "dask"
+    #: Dask's nannies restart dead workers themselves; the service does not count them.
+    crashes = 0
 
     def __init__(self, address: str, timeout: float = 30.0):
         self.client = Client(address, timeout=timeout, set_as_default=False)

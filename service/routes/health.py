@@ -14,4 +14,4 @@ def health(manager: Manager):
     for job in manager.list():
         counts[job.status.value] += 1
     return Health(status="ok", backend=backend.name, workers=backend.size,
-                  worker_pids=backend.pids(), jobs=counts)
+                  worker_pids=backend.pids(), worker_restarts=backend.crashes, jobs=counts)

@@ -11,7 +11,7 @@ from tests.service.test_api import direct, exr_pixels
 
 def test_killed_worker_tiles_run_again_and_the_image_is_unchanged(make_server, tmp_path):
     server = make_server()
-    scene = room(96, 64, spp=48)
+    scene = room(96, 64, spp=300)  # long enough that the kill lands mid-tile
     with server.client() as c:
         job = c.post("/jobs", json={"scene": scene, "tile_size": 16}).json()
         wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 2)
@@ -19,8 +19,9 @@ def test_killed_worker_tiles_run_again_and_the_image_is_unchanged(make_server, t
         os.kill(victim, signal.SIGKILL)  # mid-tile: every worker is busy during a pass
         done = wait_job(c, job["id"])
         assert done["status"] == "done", done
-        pids = c.get("/health").json()["worker_pids"]
-        assert victim not in pids and len(pids) == 2
+        health = c.get("/health").json()
+        assert victim not in health["worker_pids"] and len(health["worker_pids"]) == 2
+        assert health["worker_restarts"] == 1
         img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
     assert np.array_equal(img, direct(scene))
 
