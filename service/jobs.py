@@ -90,16 +90,35 @@ class JobManager:
         self._threads: dict[str, threading.Thread] = {}
         self._fairness = 0
         for record in store.load_all():
-            if record["status"] in (JobStatus.queued, JobStatus.running):
-                record["status"] = JobStatus.queued.value  # resume from its last persisted pass
-            job = Job(record, Scene.model_validate(record["scene"]))
-            if store.film_path(job.id).exists():
-                job.film = Film.load(store.film_path(job.id))
-                # The film is written before the record: where they differ, the film is right.
-                record.update(spp_done=job.film.spp_done, passes_done=job.film.passes_done)
-            self._jobs[job.id] = job
+            self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
         self._dispatcher.start()
+
+    def _restore(self, record: dict) -> None:
+        """Bring back a persisted job; an unfinished one resumes from its last persisted pass. A
+        job whose files cannot be read fails alone: the service still starts."""
+        try:
+            job = Job(record, Scene.model_validate(record["scene"]))
+        except Exception as err:
+            record.update(status=JobStatus.failed.value, stop_reason=StopReason.failed.value,
+                          error=f"cannot restore the job's scene: {err}")
+            job = Job(record, Scene())
+        if record["status"] in (JobStatus.queued, JobStatus.running):
+            record["status"] = JobStatus.queued.value
+        path = self.store.film_path(job.id)
+        if path.exists():
+            try:
+                job.film = Film.load(path)
+                # The film is written before the record: where they differ, the film is right.
+                record.update(spp_done=job.film.spp_done, passes_done=job.film.passes_done)
+            except Exception as err:
+                job.film = None
+                if record["status"] == JobStatus.queued.value:
+                    # Start over rather than continue from sums that cannot be read.
+                    record.update(spp_done=0, passes_done=0, convergence=[], elapsed_s=0.0,
+                                  warnings=[*record["warnings"], f"film unreadable ({err}); "
+                                            "rendering again from the first pass"])
+        self._jobs[job.id] = job
 
     # --- API ------------------------------------------------------------------------------------
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,

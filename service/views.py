@@ -7,8 +7,7 @@ from .schemas import JobView, Progress
 
 def job_view(job: Job) -> JobView:
     rec = job.record
-    r = rec["scene"]["render"]
-    pixels = r["width"] * r["height"]
+    pixels = job.scene.render.width * job.scene.render.height
     running = job.status.value == "running"
     tiles_done = job.tiles_done if running else 0
     tiles_total = job.tiles_total if running else 0

@@ -73,3 +73,18 @@ def test_dask_cluster_gives_the_same_image(make_server, tmp_path):
         assert done["status"] == "done", done
         img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
     assert np.array_equal(img, direct(scene))
+
+
+def test_unreadable_film_does_not_stop_the_service(make_server, tmp_path):
+    server = make_server()
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": room(32, 32, spp=3000)}).json()
+        wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 2)
+    server.kill9()
+    (server.data_dir / "jobs" / job["id"] / "film.npz").write_bytes(b"not a film")
+    server.start()
+    with server.client() as c:
+        j = c.get(f"/jobs/{job['id']}").json()
+        assert any("film unreadable" in w for w in j["warnings"])
+        c.post(f"/jobs/{job['id']}/cancel")
+        assert wait_job(c, job["id"])["status"] == "canceled"
