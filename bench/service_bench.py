@@ -73,7 +73,7 @@ def main() -> None:
     service_sps = samples / wall
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {args.workers} workers; "
           f"smallpaint room {args.size}x{args.size}, {args.spp} spp")
-    print(f"| measure | value |\n|---|---|")
+    print("| measure | value |\n|---|---|")
     print(f"| paintfarm bench samples/s | {bench['samples_per_s']:,.0f} |")
     print(f"| service job samples/s (POST to done, wall) | {service_sps:,.0f} |")
     print(f"| service job samples/s (render time in job record) | {done['samples_per_s']:,.0f} |")

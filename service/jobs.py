@@ -262,7 +262,6 @@ class JobManager:
         rec = job.record
         schedule = self._schedule(rec["spp_target"])
         tiles = tile_grid(compiled.width, compiled.height, rec["tile_size"])
-        pixels = compiled.width * compiled.height
         first_pass, first_spp = rec["passes_done"], rec["spp_done"]
         sizes: list[int] = []      # spp of pass first_pass + j
         staged: list[dict] = []    # results of pass first_pass + j, by tile index
@@ -274,7 +273,7 @@ class JobManager:
             if start >= rec["spp_target"]:
                 return False
             n = schedule[min(first_pass + len(sizes), len(schedule) - 1)]
-            sizes.append(self._fit_time_limit(rec, min(n, rec["spp_target"] - start), pixels))
+            sizes.append(self._fit_time_limit(rec, min(n, rec["spp_target"] - start)))
             staged.append({})
             return True
 
@@ -353,7 +352,7 @@ class JobManager:
         self._changed(job, persist=True)
 
     @staticmethod
-    def _fit_time_limit(rec: dict, n: int, pixels: int) -> int:
+    def _fit_time_limit(rec: dict, n: int) -> int:
         """Shrink the next pass so it ends near the time limit (the image does not depend on how
         samples are split into passes, so this costs nothing in determinism)."""
         limit = rec["time_limit_s"]

@@ -12,7 +12,7 @@ import mpmath
 import numpy as np
 
 from tests.helpers import furnace, render, scene
-from tracer import SceneError, compile_scene, load_scene, parse_scene, render_tile, replay
+from tracer import SceneError, compile_scene, parse_scene, render_tile, replay
 from tracer.kernels.bsdf import fresnel_exact, fresnel_schlick
 from tracer.kernels.codes import SAMPLER_HALTON, SAMPLER_RANDOM
 from tracer.kernels.sampling import pixel_key, radical_inverse, sample_dim, sample_key, seed_key
