@@ -37,6 +37,9 @@ class Settings(BaseModel):
     pass_max_spp: int = 64
     #: Tile edge when a job does not choose one.
     default_tile_size: int = 64
+    #: At start-up, compile (or load) the kernels of the built-in scenes in the background: most
+    #: course scenes use the same features as the room, so their first preview comes fast.
+    prewarm: bool = True
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
 

@@ -16,7 +16,8 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from enum import Enum
 
-from tracer import Film, Scene, compile_scene, encode_image, pass_schedule, tile_grid, warm_up
+from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
+                    pass_schedule, tile_grid, warm_up)
 from workers import TileTask
 
 from .config import Settings
@@ -93,6 +94,16 @@ class JobManager:
             self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
         self._dispatcher.start()
+        if settings.prewarm:
+            threading.Thread(target=self._prewarm, name="kernel-prewarm", daemon=True).start()
+
+    @staticmethod
+    def _prewarm() -> None:
+        for name in builtin_scenes():
+            try:
+                warm_up(compile_scene(load_scene(name)))
+            except Exception:  # a cache that cannot be written only costs speed later
+                pass
 
     def _restore(self, record: dict) -> None:
         """Bring back a persisted job; an unfinished one resumes from its last persisted pass. A

@@ -16,6 +16,7 @@ import os
 import re
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from .cache import cache_dir
@@ -26,6 +27,7 @@ _FEATURE_BLOCK = re.compile(r"# --- features:.*?# --- end features ---", re.S)
 _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFFUSE",
           "mirror": "HAS_MIRROR", "glass": "HAS_GLASS", "emission": "HAS_EMISSION", "nee": "HAS_NEE"}
 _loaded: dict[Features, object] = {}
+_loading = threading.Lock()  # one import (and compile) of a variant at a time per process
 
 
 def variant_source(features: Features) -> str:
@@ -43,6 +45,13 @@ def kernel_module(features: Features):
     """The imported module of the variant for features (compiles on first use per machine)."""
     if features in _loaded:
         return _loaded[features]
+    with _loading:
+        if features not in _loaded:
+            _loaded[features] = _import_variant(features)
+    return _loaded[features]
+
+
+def _import_variant(features: Features):
     src = variant_source(features)
     digest = hashlib.sha256(src.encode()).hexdigest()[:16]
     name = f"paintfarm_kernel_{features.tag()}_{digest}"
@@ -59,7 +68,6 @@ def kernel_module(features: Features):
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    _loaded[features] = module
     return module
 
 
