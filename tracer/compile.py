@@ -150,7 +150,13 @@ def compile_scene(scene: Scene) -> CompiledScene:
     ip[codes.I_MAX_DEPTH] = r.max_depth
     ip[codes.I_SEED_KEY] = np.uint64(seed_key(r.seed)).view(np.int64)
 
-    scattering = albedo[kinds != codes.MAT_GLASS]
+    # Albedos a path can meet again and again: every diffuse surface; mirrors only where two or
+    # more objects are mirrors (a convex shape never reflects a ray back onto itself).
+    object_kinds = kinds[np.concatenate([sphere_mat, plane_mat])]
+    chained = kinds == codes.MAT_DIFFUSE
+    if np.count_nonzero(object_kinds == codes.MAT_MIRROR) >= 2:
+        chained |= kinds == codes.MAT_MIRROR
+    scattering = albedo[chained]
     warning = fixed_roulette_warning(scene, float(scattering.max()) if scattering.size else 0.0)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,

@@ -89,3 +89,18 @@ def test_bad_file_is_reported(tmp_path):
         load_scene(tmp_path / "missing.json")
     p.write_text(json.dumps({"objects": [SPHERE]}))
     assert len(load_scene(p).objects) == 1
+
+
+def test_fixed_roulette_warning_only_where_variance_is_infinite():
+    from tests.helpers import furnace, scene
+    from tracer import compile_scene
+    assert compile_scene(furnace(0.96, russian_roulette={"mode": "fixed"})).warnings
+    assert not compile_scene(furnace(0.94, russian_roulette={"mode": "fixed"})).warnings
+    assert not compile_scene(furnace(0.96)).warnings  # throughput roulette: finite variance
+    # The lecture's room: one mirror sphere of albedo 1 cannot reflect into itself.
+    assert not compile_scene(load_scene("smallpaint_lecture.json")).warnings
+    mirror = {"type": "mirror"}
+    facing = scene([{"type": "plane", "point": [0, 0, -2], "normal": [0, 0, 1], "material": mirror},
+                    {"type": "plane", "point": [0, 0, 2], "normal": [0, 0, -1], "material": mirror}],
+                   russian_roulette={"mode": "fixed"})
+    assert compile_scene(facing).warnings
