@@ -12,13 +12,12 @@ import threading
 import time
 import traceback
 import uuid
-from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from enum import Enum
 
 from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     pass_schedule, tile_grid, warm_up)
-from workers import TileTask
+from workers.passes import run_passes
 
 from .config import Settings
 from .store import Store
@@ -266,74 +265,39 @@ class JobManager:
                 self._finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
 
     def _render_passes(self, job: Job, compiled) -> None:
-        """Render the remaining passes. A tile starts its next pass as soon as its own previous
-        pass is back (it continues that result's sums), so the pool never idles at a pass
-        boundary waiting for the slowest tile; passes still land in the film whole and in order.
-        A tile runs at most one pass ahead of the last one landed (less work lost to a stop)."""
+        """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
         rec = job.record
         schedule = self._schedule(rec["spp_target"])
-        tiles = tile_grid(compiled.width, compiled.height, rec["tile_size"])
-        first_pass, first_spp = rec["passes_done"], rec["spp_done"]
-        sizes: list[int] = []      # spp of pass first_pass + j
-        staged: list[dict] = []    # results of pass first_pass + j, by tile index
-        parked: dict[int, object] = {}  # tiles two passes ahead of the film, waiting to chain
-        futures: dict = {}
+        job.film.spp_done, job.film.passes_done = rec["spp_done"], rec["passes_done"]
+        opened = [rec["passes_done"]]
 
-        def open_pass() -> bool:
-            start = first_spp + sum(sizes)
-            if start >= rec["spp_target"]:
-                return False
-            n = schedule[min(first_pass + len(sizes), len(schedule) - 1)]
-            sizes.append(self._fit_time_limit(rec, min(n, rec["spp_target"] - start)))
-            staged.append({})
-            return True
+        def next_pass_spp(done: int) -> int:
+            if done >= rec["spp_target"]:
+                return 0
+            n = schedule[min(opened[0], len(schedule) - 1)]
+            opened[0] += 1
+            return self._fit_time_limit(rec, min(n, rec["spp_target"] - done))
 
-        def submit(j: int, i: int, state) -> None:
-            task = TileTask(compiled, tiles[i], first_spp + sum(sizes[:j]), sizes[j], state, job.id)
-            f = self.backend.submit(task, priority=rec["priority"], fairness=self._next_fairness())
-            futures[f] = (j, i)
+        def land(results, n: int, seconds: float) -> bool:
+            self._land_pass(job, results, n, seconds)
+            reason = self._stop_rule(rec)
+            if reason:
+                self._finish(job, JobStatus.done, reason)
+            return reason is not None
 
-        open_pass()
-        for i, r in enumerate(tiles):
-            submit(0, i, job.film.tile_state(r) if first_spp else None)
-        landed = 0
-        last_land = time.perf_counter()
-        try:
-            while futures and not job.cancel.is_set():
-                job.tiles_done, job.tiles_total, job.pass_spp = \
-                    len(staged[landed]), len(tiles), sizes[landed]
-                done, _ = wait(list(futures), timeout=0.5, return_when=FIRST_COMPLETED)
-                for f in done:
-                    j, i = futures.pop(f)
-                    result = f.result()
-                    staged[j][i] = result
-                    if j > landed:
-                        parked[i] = result  # chains once pass `landed` is in the film
-                    elif j + 1 < len(sizes) or open_pass():
-                        submit(j + 1, i, result.state)
-                self._changed(job)
-                while landed < len(staged) and len(staged[landed]) == len(tiles):
-                    now = time.perf_counter()
-                    self._land_pass(job, staged[landed].values(), sizes[landed], now - last_land)
-                    staged[landed] = {}
-                    last_land = now
-                    landed += 1
-                    reason = self._stop_rule(rec)
-                    if reason:
-                        self._finish(job, JobStatus.done, reason)
-                        return
-                    for i, result in parked.items():
-                        if landed + 1 < len(sizes) or open_pass():
-                            submit(landed + 1, i, result.state)
-                    parked.clear()
-        finally:
-            for f in futures:
-                f.cancel()
-        if job.cancel.is_set():
+        def progress(done: int, total: int, spp: int) -> None:
+            job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
+            self._changed(job)
+
+        canceled = run_passes(
+            self.backend, compiled, tile_grid(compiled.width, compiled.height, rec["tile_size"]),
+            job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
+            priority=rec["priority"], fairness=self._next_fairness, job_id=job.id)
+        if canceled:
             if not self._stopping.is_set():
                 self._finish(job, JobStatus.canceled, StopReason.canceled)
-            return
-        self._finish(job, JobStatus.done, StopReason.spp)
+        elif job.status not in FINISHED:
+            self._finish(job, JobStatus.done, StopReason.spp)
 
     def _land_pass(self, job: Job, results, n: int, seconds: float) -> None:
         """Put one whole pass into the film, persist film and record, add a convergence point."""

@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import time
-from concurrent.futures import as_completed
 from typing import Callable
 
 from tracer import CompiledScene, Film, TileResult, tile_grid
 
 from .local import LocalPool
+from .passes import run_passes
 from .task import TileTask
 
 
@@ -33,24 +33,22 @@ def render_progressive(scene: CompiledScene, pool: LocalPool, tile_size: int,
                        schedule: list[int],
                        on_pass: Callable[[Film, float], bool] | None = None,
                        on_tile: Callable[[TileResult], None] | None = None) -> Film:
-    """Passes of schedule[k] spp over every tile, each continuing the film's sums. After each
-    pass on_pass(film, seconds of rendering so far) may return True to stop early."""
+    """Passes of schedule[k] spp over every tile (pipelined, workers.passes). After each pass
+    on_pass(film, seconds of rendering so far) may return True to stop early."""
     film = Film(scene.width, scene.height)
-    tiles = tile_grid(scene.width, scene.height, tile_size)
-    seconds = 0.0
-    for n in schedule:
-        start = film.spp_done
-        t0 = time.perf_counter()
-        futures = [pool.submit(TileTask(scene, r, start, n, film.tile_state(r) if start else None),
-                               fairness=k) for k, r in enumerate(tiles)]
-        for f in as_completed(futures):
-            result = f.result()
-            film.store(result)
-            if on_tile:
-                on_tile(result)
-        seconds += time.perf_counter() - t0
+    elapsed = 0.0
+
+    passes = iter(schedule)
+
+    def land(results, n: int, seconds: float) -> bool:
+        nonlocal elapsed
+        for r in results:
+            film.store(r)
         film.spp_done += n
         film.passes_done += 1
-        if on_pass and on_pass(film, seconds):
-            break
+        elapsed += seconds
+        return bool(on_pass and on_pass(film, elapsed))
+
+    run_passes(pool, scene, tile_grid(scene.width, scene.height, tile_size), film,
+               lambda done: next(passes, 0), land, on_result=on_tile)
     return film

@@ -1,0 +1,92 @@
+"""Progressive passes over tiles, pipelined: the one pass engine behind the service, the CLI and
+the convergence benchmark.
+
+A tile starts its next pass as soon as its own previous pass is back (it continues that
+result's sums), so the pool never idles at a pass boundary waiting for the slowest tile. Passes
+still land whole and in order, and a tile runs at most one pass ahead of the last one landed,
+so little work is lost when a stopping rule ends the render.
+"""
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, wait
+from typing import Callable, Iterable
+
+from tracer import CompiledScene, Film, Rect, TileResult
+
+from .task import TileTask
+
+
+def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
+               next_pass_spp: Callable[[int], int],
+               land: Callable[[Iterable[TileResult], int, float], bool], *,
+               cancel: threading.Event | None = None,
+               progress: Callable[[int, int, int], None] | None = None,
+               priority: int = 0, fairness: Callable[[], int] | None = None,
+               on_result: Callable[[TileResult], None] | None = None, job_id: str = "") -> bool:
+    """Render passes continuing film (its sums after film.spp_done samples).
+
+    next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
+    pass opens, before the previous one has landed. land(results, spp, seconds) must put one
+    whole pass into the film; True stops the render. progress(tiles_done, tiles_total, spp) is
+    called as tiles of the oldest open pass come back, on_result(result) for every tile result.
+    Returns True if cancel ended the render.
+    """
+    fairness = fairness or itertools.count().__next__
+    cancel = cancel or threading.Event()
+    first_spp = film.spp_done
+    sizes: list[int] = []      # spp of each open or landed pass
+    staged: list[dict] = []    # results of each pass, by tile index
+    parked: dict[int, TileResult] = {}  # tiles two passes ahead of the film, waiting to chain
+    futures: dict = {}
+
+    def open_pass() -> bool:
+        n = next_pass_spp(first_spp + sum(sizes))
+        if n <= 0:
+            return False
+        sizes.append(n)
+        staged.append({})
+        return True
+
+    def submit(j: int, i: int, state) -> None:
+        task = TileTask(scene, tiles[i], first_spp + sum(sizes[:j]), sizes[j], state, job_id)
+        futures[backend.submit(task, priority=priority, fairness=fairness())] = (j, i)
+
+    if not open_pass():
+        return False
+    for i, rect in enumerate(tiles):
+        submit(0, i, film.tile_state(rect) if first_spp else None)
+    landed = 0
+    last_land = time.perf_counter()
+    try:
+        while futures and not cancel.is_set():
+            if progress:
+                progress(len(staged[landed]), len(tiles), sizes[landed])
+            done, _ = wait(list(futures), timeout=0.5, return_when=FIRST_COMPLETED)
+            for f in done:
+                j, i = futures.pop(f)
+                result = f.result()
+                staged[j][i] = result
+                if on_result:
+                    on_result(result)
+                if j > landed:
+                    parked[i] = result  # chains once pass `landed` is in the film
+                elif j + 1 < len(sizes) or open_pass():
+                    submit(j + 1, i, result.state)
+            while landed < len(staged) and len(staged[landed]) == len(tiles):
+                now = time.perf_counter()
+                if land(staged[landed].values(), sizes[landed], now - last_land):
+                    return False
+                staged[landed] = {}
+                last_land = now
+                landed += 1
+                for i, result in parked.items():
+                    if landed + 1 < len(sizes) or open_pass():
+                        submit(landed + 1, i, result.state)
+                parked.clear()
+    finally:
+        for f in futures:
+            f.cancel()
+    return cancel.is_set()
