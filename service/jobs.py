@@ -286,8 +286,9 @@ class JobManager:
             return reason is not None
 
         def progress(done: int, total: int, spp: int) -> None:
-            job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
-            self._changed(job)
+            if (job.tiles_done, job.tiles_total, job.pass_spp) != (done, total, spp):
+                job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
+                self._changed(job)  # wakes event streams only when a tile came back
 
         canceled = run_passes(
             self.backend, compiled, tile_grid(compiled.width, compiled.height, rec["tile_size"]),
