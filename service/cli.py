@@ -101,14 +101,13 @@ def cmd_render(args) -> None:
 
 
 def cmd_bench(args) -> None:
-    from tracer import compile_scene
+    from tracer import compile_scene, warm_up
     from workers import LocalPool
     from workers.farm import render_image, warm_pool
 
     scene = _load(args)
     compiled = compile_scene(scene)
     t0 = time.perf_counter()
-    from tracer import warm_up
     warm_up(compiled)  # compiles in this process (or loads from the disk cache)
     compile_s = time.perf_counter() - t0
     pool = LocalPool(_workers(args.workers))
