@@ -8,7 +8,8 @@ from fastapi import FastAPI
 from . import errors
 from .config import Settings
 from .jobs import JobManager
-from .routes import health, images, jobs
+from .batches import BatchManager
+from .routes import batches, health, images, jobs
 from .store import Store
 
 
@@ -28,9 +29,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         backend = make_backend(settings)
         store = Store(settings.data_dir)
         app.state.manager = JobManager(settings, backend, store)
+        app.state.batches = BatchManager(settings, app.state.manager, store)
         try:
             yield
         finally:
+            app.state.batches.shutdown()
             app.state.manager.shutdown()
             backend.shutdown()
             store.close()
@@ -42,5 +45,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     app.include_router(jobs.router)
     app.include_router(images.router)
+    app.include_router(batches.router)
     app.include_router(health.router)
     return app

@@ -1,4 +1,4 @@
-"""The `paintfarm` command: render | bench | serve | submit."""
+"""The `paintfarm` command: render | bench | serve | submit | batch | convergence."""
 from __future__ import annotations
 
 import argparse
@@ -244,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler")
     sv.add_argument("--log-level", default="info")
     sv.set_defaults(func=cmd_serve)
+
+    from .batch_cli import add_parser as add_batch_parser
+    add_batch_parser(sub, _size)
 
     sb = sub.add_parser("submit", help="submit a scene to a running service")
     sb.add_argument("scene", nargs="?", default=None)

@@ -43,6 +43,23 @@ class Settings(BaseModel):
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
 
+    # Batches (service/submissions.py, service/batches.py): caps on what one upload may hold.
+    #: Upload size of POST /batches (a zip of submissions); other bodies keep max_body_bytes.
+    batch_max_upload_bytes: int = 256 << 20
+    #: Submissions in one batch.
+    batch_max_submissions: int = 1000
+    #: Files (zip entries) in one batch.
+    batch_max_entries: int = 20_000
+    #: Uncompressed bytes of all of a batch's files together.
+    batch_max_total_bytes: int = 1 << 30
+    #: Uncompressed bytes of one file (a scene or a mesh).
+    batch_max_file_bytes: int = 128 << 20
+    #: A zip entry over 1 MiB that decompresses more than this many times its packed size is
+    #: refused as a zip bomb (text scenes and meshes compress 3-20x).
+    batch_max_compression_ratio: int = 200
+    #: spp of a batch's reference render when it is given as a scene (--reference-scene).
+    batch_reference_spp: int = 4096
+
     @classmethod
     def from_env(cls, **overrides) -> "Settings":
         values = {}

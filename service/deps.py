@@ -1,8 +1,9 @@
-"""FastAPI dependencies: the job manager and the settings, from the app's state."""
+"""FastAPI dependencies: the job and batch managers and the settings, from the app's state."""
 from typing import Annotated
 
 from fastapi import Depends, Request
 
+from .batches import BatchManager
 from .config import Settings
 from .jobs import JobManager
 
@@ -17,3 +18,10 @@ def get_settings(request: Request) -> Settings:
 
 Manager = Annotated[JobManager, Depends(get_manager)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+def get_batches(request: Request) -> BatchManager:
+    return request.app.state.batches
+
+
+BatchesDep = Annotated[BatchManager, Depends(get_batches)]

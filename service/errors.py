@@ -30,21 +30,26 @@ def _field(loc) -> str:
     return scene_path(loc) or "body"
 
 
+def validation_lines(errors) -> list[str]:
+    """pydantic (or FastAPI) validation errors as "field: rule" lines."""
+    lines = []
+    for e in errors:
+        if e["type"] == "json_invalid":
+            lines.append(f"body: not valid JSON ({e.get('ctx', {}).get('error', e['msg'])})")
+            continue
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown field"
+        elif e["type"] == "finite_number":
+            msg = "must be a finite number (NaN and Infinity are not allowed)"
+        lines.append(f"{_field(e['loc'])}: {msg}")
+    return lines
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        lines = []
-        for e in exc.errors():
-            if e["type"] == "json_invalid":
-                lines.append(f"body: not valid JSON ({e.get('ctx', {}).get('error', e['msg'])})")
-                continue
-            msg = e["msg"]
-            if e["type"] == "extra_forbidden":
-                msg = "unknown field"
-            elif e["type"] == "finite_number":
-                msg = "must be a finite number (NaN and Infinity are not allowed)"
-            lines.append(f"{_field(e['loc'])}: {msg}")
-        return problem(422, lines)
+        return problem(422, validation_lines(exc.errors()))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
@@ -56,9 +61,13 @@ def install(app: FastAPI) -> None:
 
     @app.middleware("http")
     async def _body_limit(request: Request, call_next):
-        limit = request.app.state.settings.max_body_bytes
+        settings = request.app.state.settings
+        # A batch upload is a zip of a whole class's scenes: it has a limit of its own.
+        upload = request.url.path.rstrip("/") == "/batches" and request.method == "POST"
+        limit = settings.batch_max_upload_bytes if upload else settings.max_body_bytes
+        setting = "PAINTFARM_BATCH_MAX_UPLOAD_BYTES" if upload else "PAINTFARM_MAX_BODY_BYTES"
         length = request.headers.get("content-length")
         if length is not None and length.isdigit() and int(length) > limit:
             return problem(413, [f"body: {length} bytes exceeds the limit of {limit} bytes "
-                                 f"(setting PAINTFARM_MAX_BODY_BYTES)"])
+                                 f"(setting {setting})"])
         return await call_next(request)

@@ -14,9 +14,10 @@ import traceback
 import uuid
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 
 from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
-                    pass_schedule, tile_grid, warm_up)
+                    parse_scene, pass_schedule, tile_grid, warm_up)
 from workers.passes import run_passes
 
 from .config import Settings
@@ -108,7 +109,9 @@ class JobManager:
         """Bring back a persisted job; an unfinished one resumes from its last persisted pass. A
         job whose files cannot be read fails alone: the service still starts."""
         try:
-            job = Job(record, Scene.model_validate(record["scene"]))
+            scene_dir = record.get("scene_dir")
+            job = Job(record, parse_scene(record["scene"], base_dir=Path(scene_dir))
+                      if scene_dir else Scene.model_validate(record["scene"]))
         except Exception as err:
             record.update(status=JobStatus.failed.value, stop_reason=StopReason.failed.value,
                           error=f"cannot restore the job's scene: {err}")
@@ -132,9 +135,17 @@ class JobManager:
 
     # --- API ------------------------------------------------------------------------------------
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
-               time_limit_s: float | None, target_error: float | None, warnings: list[str]) -> Job:
+               time_limit_s: float | None, target_error: float | None, warnings: list[str], *,
+               job_id: str | None = None, scene_dir: str | None = None) -> Job:
+        """Queue a job. job_id: a caller-chosen id (batches derive theirs from the batch and the
+        student, so a restart never renders a submission twice); an existing id returns that
+        job. scene_dir: the folder the scene's files resolve in, kept so a restart can reload."""
         compiled_spp = scene.render.spp
-        job_id = uuid.uuid4().hex[:16]
+        if job_id is not None:
+            with self._lock:
+                if job_id in self._jobs:
+                    return self._jobs[job_id]
+        job_id = job_id or uuid.uuid4().hex[:16]
         now = _now()
         record = {
             "id": job_id, "name": name or scene.name, "status": JobStatus.queued.value,
@@ -146,6 +157,7 @@ class JobManager:
             "passes_total": len(self._schedule(compiled_spp)), "elapsed_s": 0.0, "samples": 0,
             "rays": 0, "invalid_samples": 0, "invalid_sample_records": [], "error": None,
             "stop_reason": None, "warnings": warnings, "convergence": [], "image_at": None,
+            "scene_dir": scene_dir,
         }
         job = Job(record, scene)
         with self._lock:
@@ -194,6 +206,14 @@ class JobManager:
                 job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
             return job.image_cache[key], etag, job.record["image_at"]
+
+    def film_image(self, job_id: str):
+        """The job's current linear image (H x W x 3 float32), or None before its first pass."""
+        job = self.get(job_id)
+        with job.lock:
+            if job.film is None or job.record["passes_done"] == 0:
+                return None
+            return job.film.image()
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
         with job.updated:

@@ -1,7 +1,8 @@
 """Persistence: SQLite for job records, files for films. The only module with SQL.
 
 A job record is a JSON document keyed by id (plus the columns the list filters on); the film
-of a job is jobs/<id>/film.npz, written atomically after every pass.
+of a job is jobs/<id>/film.npz, written atomically after every pass. A batch record is a JSON
+document too; a batch's submissions and output files live under batches/<id>/.
 """
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ CREATE TABLE IF NOT EXISTS jobs (
     record TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
+CREATE TABLE IF NOT EXISTS batches (
+    id TEXT PRIMARY KEY,
+    created_at REAL NOT NULL,
+    record TEXT NOT NULL
+);
 """
 
 
@@ -55,6 +61,22 @@ class Store:
         with self._lock:
             self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
         shutil.rmtree(self.job_dir(job_id), ignore_errors=True)
+
+    # --- batches: a record per batch; its submissions and outputs under batches/<id>/ ---------
+    def batch_dir(self, batch_id: str) -> Path:
+        return self.root / "batches" / batch_id
+
+    def save_batch(self, batch_id: str, created_at: float, record_json: str) -> None:
+        with self._lock:
+            self._db.execute(
+                "INSERT INTO batches (id, created_at, record) VALUES (?, ?, ?) "
+                "ON CONFLICT(id) DO UPDATE SET record = excluded.record",
+                (batch_id, created_at, record_json))
+
+    def load_batches(self) -> list[str]:
+        with self._lock:
+            rows = self._db.execute("SELECT record FROM batches ORDER BY created_at").fetchall()
+        return [r[0] for r in rows]
 
     def close(self) -> None:
         with self._lock:

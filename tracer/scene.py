@@ -264,8 +264,11 @@ def format_errors(err: ValidationError) -> list[str]:
     return lines
 
 
-def parse_scene(data: dict | str | bytes) -> Scene:
-    """Validate a scene given as a dict or JSON text. Raises SceneError naming each bad field."""
+def parse_scene(data: dict | str | bytes, base_dir: Path | None = None) -> Scene:
+    """Validate a scene given as a dict or JSON text. Raises SceneError naming each bad field.
+
+    base_dir: the folder that files the scene names resolve in (a scene file's or a batch
+    submission's folder); None for a scene posted as plain JSON."""
     try:
         if isinstance(data, (str, bytes)):
             return Scene.model_validate_json(data)

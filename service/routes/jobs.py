@@ -13,26 +13,12 @@ from fastapi.responses import StreamingResponse
 from tracer import SceneError, compile_scene, parse_scene
 
 from ..deps import Manager, SettingsDep
+from ..limits import scene_errors, scene_limits
 from ..jobs import FINISHED, JobConflict, JobNotFound, JobStatus
 from ..schemas import JobCreate, JobView
 from ..views import job_view
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
-
-
-def _limits(scene, settings) -> list[str]:
-    r = scene.render
-    out = []
-    if r.width * r.height > settings.max_pixels:
-        out.append(f"scene.render: {r.width}x{r.height} = {r.width * r.height} pixels exceeds the "
-                   f"limit of {settings.max_pixels} (setting PAINTFARM_MAX_PIXELS)")
-    if r.spp > settings.max_spp:
-        out.append(f"scene.render.spp: {r.spp} exceeds the limit of {settings.max_spp} "
-                   f"(setting PAINTFARM_MAX_SPP)")
-    if len(scene.objects) > settings.max_objects:
-        out.append(f"scene.objects: {len(scene.objects)} objects exceed the limit of "
-                   f"{settings.max_objects} (setting PAINTFARM_MAX_OBJECTS)")
-    return out
 
 
 def _job(manager, job_id: str):
@@ -47,9 +33,8 @@ def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, respons
     try:
         scene = parse_scene(body.scene)
     except SceneError as err:
-        raise HTTPException(422, [f"scene.{e}" if not e.startswith("(") else f"scene: {e}"
-                                  for e in err.errors]) from None
-    over = _limits(scene, settings)
+        raise HTTPException(422, scene_errors(err)) from None
+    over = scene_limits(scene, settings)
     if body.tile_size is not None and body.tile_size > settings.max_tile_size:
         over.append(f"tile_size: {body.tile_size} exceeds the limit of {settings.max_tile_size}")
     if over:

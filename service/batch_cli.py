@@ -1,0 +1,195 @@
+"""`paintfarm batch SUBMISSIONS -o OUT_DIR`: a course's submissions rendered with a report.
+
+Without --server the batch runs here: a job manager and a batch manager over local worker
+processes, exactly the code the service runs, with its state in a temporary folder. With --server
+it is uploaded to a running service and the outputs are downloaded when it is done.
+Exit status: 0 when the batch ran, whatever its submissions did; 2 when it could not run.
+"""
+from __future__ import annotations
+
+import io
+import shutil
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+#: Status words in the progress bar's counts, in this order.
+BAR_COUNTS = ("done", "invalid", "failed", "canceled")
+
+
+def _options(args):
+    from pydantic import ValidationError
+
+    from .batches import BatchOptions
+    from .errors import validation_lines
+    fields = {"spp": args.spp, "time_limit_s": args.time_limit_s, "target_error": args.target_error,
+              "seed": args.seed, "priority": args.priority, "pass_flip": args.pass_flip,
+              "name": args.name, "tile_size": args.tile_size,
+              "size": f"{args.size[0]}x{args.size[1]}" if args.size else None}
+    try:
+        return BatchOptions(**{k: v for k, v in fields.items() if v is not None})
+    except ValidationError as err:
+        _fail([f"--{line.replace('_', '-')}" for line in validation_lines(err.errors())])
+
+
+def _fail(lines: list[str]):
+    print("paintfarm batch: cannot run the batch:", file=sys.stderr)
+    for line in lines:
+        print(f"  {line}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _summary(counts: dict, seconds: float, out: Path) -> str:
+    parts = ", ".join(f"{counts.get(k, 0)} {k}" for k in BAR_COUNTS)
+    total = sum(counts.get(k, 0) for k in (*BAR_COUNTS, "queued", "running"))
+    return f"batch: {total} submissions: {parts} in {seconds:.1f} s; report in {out}"
+
+
+def cmd_batch(args) -> None:
+    from tqdm import tqdm
+
+    options = _options(args)
+    source = Path(args.submissions)
+    out = Path(args.output)
+    if args.reference and args.reference_scene:
+        _fail(["--reference and --reference-scene: give one of them"])
+    if args.server:
+        return _remote(args, options, source, out)
+
+    from tracer import SceneError, load_scene
+    from workers import LocalPool
+
+    from .batches import BatchManager
+    from .config import Settings
+    from .jobs import JobManager
+    from .store import Store
+    from .submissions import BatchInputError
+
+    reference_scene = None
+    if args.reference_scene:
+        try:
+            reference_scene = load_scene(args.reference_scene)
+        except SceneError as err:
+            _fail([f"--reference-scene: {e}" for e in err.errors])
+    if args.reference and not Path(args.reference).is_file():
+        _fail([f"--reference: {args.reference} is not a file"])
+    if not source.exists():
+        _fail([f"SUBMISSIONS: {source} does not exist"])
+    state = Path(tempfile.mkdtemp(prefix="paintfarm-batch-"))
+    settings = Settings.from_env(data_dir=state, workers=args.workers, prewarm=False)
+    pool = LocalPool(settings.workers)
+    store = Store(state)
+    jobs = JobManager(settings, pool, store)
+    batches = BatchManager(settings, jobs, store)
+    t0 = time.perf_counter()
+    try:
+        if out.exists():
+            shutil.rmtree(out)
+        try:
+            batch = batches.create(source, options, out_dir=out,
+                                   reference_file=Path(args.reference) if args.reference else None,
+                                   reference_scene=reference_scene)
+        except BatchInputError as err:
+            _fail(err.errors)
+        from .report import counts
+        with tqdm(total=len(batch.record.rows), unit="submission", desc="batch",
+                  disable=args.quiet) as bar:
+            def show(b):
+                c = counts(b.record.rows)
+                bar.n = len(b.record.written)
+                bar.set_postfix_str(" ".join(f"{k} {c[k]}" for k in BAR_COUNTS), refresh=False)
+                bar.refresh()
+            batches.wait(batch.id, on_change=show)
+        batches.report_files(batch.id)
+        print(_summary(counts(batch.record.rows), time.perf_counter() - t0, out))
+    finally:
+        batches.shutdown()
+        jobs.shutdown()
+        pool.shutdown()
+        store.close()
+        shutil.rmtree(state, ignore_errors=True)
+
+
+def _zip_folder(folder: Path) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file() and not path.is_symlink():
+                zf.write(path, path.relative_to(folder).as_posix())
+    return buf.getvalue()
+
+
+def _remote(args, options, source: Path, out: Path) -> None:
+    """Upload to a running service, follow the batch, download results.zip into out."""
+    import httpx
+    from tqdm import tqdm
+
+    from .submissions import unsafe_name
+    if args.reference or args.reference_scene:
+        _fail(["--reference/--reference-scene: with --server, render the reference as a job and "
+               "give its id as the batch option reference_job (POST /batches)"])
+    if source.is_dir():
+        payload = _zip_folder(source)
+    elif source.is_file():
+        payload = source.read_bytes()
+    else:
+        _fail([f"SUBMISSIONS: {source} does not exist"])
+    form = {k: str(v) for k, v in options.model_dump(exclude_none=True).items()}
+    t0 = time.perf_counter()
+    with httpx.Client(base_url=args.server, timeout=120) as client:
+        try:
+            r = client.post("/batches", data=form, files={"file": ("submissions.zip", payload,
+                                                                   "application/zip")})
+        except httpx.HTTPError as err:
+            _fail([f"--server: {args.server}: {err}"])
+        if r.status_code != 202:
+            _fail([f"rejected ({r.status_code}):", *r.json().get("errors", [r.text])])
+        batch = r.json()
+        print(f"batch {batch['id']}: {args.server.rstrip('/')}{r.headers['location']}")
+        with tqdm(total=len(batch["submissions"]), unit="submission", desc="batch",
+                  disable=args.quiet) as bar:
+            while batch["status"] not in ("done", "canceled"):
+                time.sleep(0.5)
+                batch = client.get(f"/batches/{batch['id']}").json()
+                c = batch["counts"]
+                bar.n = sum(c[k] for k in BAR_COUNTS)
+                bar.set_postfix_str(" ".join(f"{k} {c[k]}" for k in BAR_COUNTS), refresh=False)
+                bar.refresh()
+        results = client.get(f"/batches/{batch['id']}/results.zip")
+        results.raise_for_status()
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    with zipfile.ZipFile(io.BytesIO(results.content)) as zf:
+        for info in zf.infolist():
+            parts = tuple(info.filename.split("/"))
+            if info.filename.startswith("/") or unsafe_name(parts):
+                continue  # never write outside out, whoever sent the zip
+            target = out.joinpath(*parts)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(zf.read(info))
+    print(_summary(batch["counts"], time.perf_counter() - t0, out))
+
+
+def add_parser(sub, scene_size_type) -> None:
+    b = sub.add_parser("batch", help="render a course's submissions (a folder or .zip) with a report")
+    b.add_argument("submissions", help="a folder or .zip: <student>.json files or <student>/ folders")
+    b.add_argument("-o", "--output", required=True, help="output folder (replaced)")
+    b.add_argument("--spp", type=int, help="cap on each scene's samples per pixel")
+    b.add_argument("--time-limit-s", type=float, dest="time_limit_s", help="render time limit per submission")
+    b.add_argument("--size", type=scene_size_type, help="WxH cap: larger images render at the largest size that fits")
+    b.add_argument("--target-error", type=float, dest="target_error")
+    b.add_argument("--seed", type=int, help="batch seed (default 0); each submission's derives from it")
+    b.add_argument("--priority", type=int, help="job priority of the submissions (default -1)")
+    b.add_argument("--tile-size", type=int, dest="tile_size")
+    b.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    b.add_argument("--reference", help="REF.exr: grade every image against it")
+    b.add_argument("--reference-scene", help="SCENE.json: render it once at high spp as the reference")
+    b.add_argument("--pass-flip", type=float, dest="pass_flip",
+                   help="FLIP at or below which a submission 'matches the reference'")
+    b.add_argument("--name", help="the batch's name in the report")
+    b.add_argument("--server", help="URL of a running service: run the batch there")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=cmd_batch)

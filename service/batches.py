@@ -1,0 +1,650 @@
+"""Batches: a course's submissions rendered as jobs of the one pool, with a report per student.
+
+A batch is a layer above jobs (DESIGN.md): it creates, watches and cancels jobs through the
+JobManager's public methods and never reaches into them. A submission that fails validation never
+becomes a job; it is a row with its errors. Every valid submission is one job, so batches share
+the pool, its fairness and its fault handling with every other job, and a restarted service
+resumes their jobs like any other.
+
+Reproducible regrades: a submission's seed derives from the batch seed and the student id, and
+its job id from the batch id and the student id, so a rerun renders the same bits and a restart
+finds the job it already made instead of rendering the submission twice.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import threading
+import time
+import uuid
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from tracer import SceneError, compile_scene, parse_scene
+
+from . import grading, report
+from .config import Settings
+from .jobs import FINISHED, JobConflict, JobManager, JobNotFound, JobStatus
+from .limits import scene_errors, scene_limits
+from .report import SubmissionRow
+from .store import Store
+from .submissions import BatchInputError, Submission, read_submissions
+from .views import job_view
+
+#: How often the watcher looks at a batch's jobs.
+WATCH_INTERVAL_S = 0.25
+#: Thumbnails kept in memory for the contact sheet are at most this many pixels wide or high.
+THUMBNAIL_PX = 128
+#: Batch jobs run below interactively posted jobs (priority 0) unless a batch says otherwise.
+DEFAULT_BATCH_PRIORITY = -1
+
+
+class BatchOptions(BaseModel):
+    """The budget and grading options of one batch (the CLI flags, the form fields of POST
+    /batches)."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    name: str | None = Field(None, max_length=200)
+    spp: int | None = Field(None, ge=1, description="cap on each scene's samples per pixel")
+    time_limit_s: float | None = Field(None, gt=0, description="render time limit per submission")
+    size: str | None = Field(None, pattern=r"^[1-9][0-9]{0,5}x[1-9][0-9]{0,5}$",
+                             description="WxH: a larger image renders at the largest size that "
+                                         "fits, aspect kept")
+    target_error: float | None = Field(None, gt=0, description="stop once estimated relMSE <= this")
+    seed: int = Field(0, ge=0, lt=2**63, description="batch seed; each submission's seed derives "
+                                                     "from it and the student id")
+    priority: int = Field(DEFAULT_BATCH_PRIORITY, ge=-100, le=100,
+                          description="job priority of the batch's submissions (higher runs first)")
+    tile_size: int | None = Field(None, ge=1, le=1024)
+    pass_flip: float | None = Field(None, ge=0, le=1, description="FLIP at or below which a "
+                                                                  "submission matches the reference")
+    reference_job: str | None = Field(None, max_length=64,
+                                      description="id of a job whose image is the reference")
+
+    def size_cap(self) -> tuple[int, int] | None:
+        if not self.size:
+            return None
+        w, h = self.size.split("x")
+        return int(w), int(h)
+
+
+class Reference(BaseModel):
+    """Where a batch's reference image comes from: a file (kept in the batch folder) or a job."""
+    kind: Literal["file", "job"]
+    path: str | None = None
+    job_id: str | None = None
+
+
+BatchStatus = Literal["queued", "running", "done", "canceled"]
+
+
+class BatchRecord(BaseModel):
+    """A batch as persisted (SQLite) and served."""
+    id: str
+    name: str
+    status: BatchStatus = "running"
+    owner: str | None = None
+    created_at: float
+    finished_at: float | None = None
+    options: BatchOptions
+    reference: Reference | None = None
+    rows: list[SubmissionRow]
+    #: Students whose output files are written (their row is final).
+    written: list[str] = []
+    #: Reruns per student (part of the job id, so each rerun is a job of its own).
+    reruns: dict[str, int] = {}
+    canceled: bool = False
+    out_dir: str
+    input_dir: str
+
+
+@dataclass
+class Batch:
+    record: BatchRecord
+    lock: threading.RLock = field(default_factory=threading.RLock)
+    version: int = 0
+    thumbs: dict[str, np.ndarray | None] = field(default_factory=dict)
+    report_version: int = -1
+    zip_version: int = -1
+
+    @property
+    def id(self) -> str:
+        return self.record.id
+
+    def row(self, student: str) -> SubmissionRow:
+        for r in self.record.rows:
+            if r.student == student:
+                return r
+        raise KeyError(student)
+
+    def replace_row(self, row: SubmissionRow) -> None:
+        self.record.rows = [row if r.student == row.student else r for r in self.record.rows]
+
+
+class BatchNotFound(KeyError):
+    pass
+
+
+def submission_seed(batch_seed: int, student: str) -> int:
+    """The render seed of one submission: a hash of the batch seed and the student id."""
+    digest = hashlib.sha256(f"paintfarm-batch\0{batch_seed}\0{student}".encode("utf-8",
+                                                                           "surrogatepass")).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+def _job_id(batch_id: str, student: str, rerun: int) -> str:
+    digest = hashlib.sha256(student.encode("utf-8", "surrogatepass")).hexdigest()[:10]
+    return f"{batch_id}-{digest}-{rerun}"
+
+
+def _capped_size(w: int, h: int, cap: tuple[int, int]) -> tuple[int, int]:
+    scale = min(cap[0] / w, cap[1] / h)
+    return max(1, round(w * scale)), max(1, round(h * scale))
+
+
+@dataclass
+class Prepared:
+    scene: object | None        # tracer.Scene, as it will render
+    errors: list[str]
+    notes: list[str]
+    warnings: list[str]
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not allowed (JSON has no NaN or Infinity)")
+
+
+def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepared:
+    """One submission as the scene that will render (budget applied, seed derived), or its
+    errors: every error as "field: rule", as /jobs reports them."""
+    if sub.errors or sub.scene_file is None:
+        return Prepared(None, sub.errors or ["submission: no scene file"], [], [])
+    raw = sub.scene_file.read_bytes()
+    if not raw.strip():
+        return Prepared(None, ["scene: the scene file is empty"], [], [])
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        return Prepared(None, [f"scene: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
+                               f"{err.start})"], [], [])
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as err:
+        return Prepared(None, [f"scene: not valid JSON (line {err.lineno} column {err.colno}: "
+                               f"{err.msg})"], [], [])
+    except ValueError as err:
+        return Prepared(None, [f"scene: {err}"], [], [])
+    if not isinstance(data, dict):
+        return Prepared(None, [f"scene: must be a JSON object, not {type(data).__name__}"], [], [])
+    base = sub.scene_file.parent
+    try:
+        scene = parse_scene(data, base_dir=base)
+    except SceneError as err:
+        return Prepared(None, scene_errors(err), [], [])
+    notes = []
+    data = scene.model_dump(mode="json")
+    r = data["render"]
+    if options.spp is not None and r["spp"] > options.spp:
+        notes.append(f"spp capped from {r['spp']} to {options.spp} (--spp {options.spp})")
+        r["spp"] = options.spp
+    cap = options.size_cap()
+    if cap and (r["width"] > cap[0] or r["height"] > cap[1]):
+        w, h = _capped_size(r["width"], r["height"], cap)
+        notes.append(f"size capped from {r['width']}x{r['height']} to {w}x{h} (--size {options.size})")
+        r["width"], r["height"] = w, h
+    r["seed"] = submission_seed(options.seed, sub.student)
+    try:
+        scene = parse_scene(data, base_dir=base)
+    except SceneError as err:
+        return Prepared(None, scene_errors(err), notes, [])
+    over = scene_limits(scene, settings)
+    if over:
+        return Prepared(None, over, notes, [])
+    return Prepared(scene, [], notes, list(compile_scene(scene).warnings))
+
+
+def thumbnail(image: np.ndarray) -> np.ndarray:
+    """A box-filtered copy at most THUMBNAIL_PX on a side (linear radiance)."""
+    h, w = image.shape[:2]
+    step = max(1, -(-max(h, w) // THUMBNAIL_PX))
+    hh, ww = h // step * step or h, w // step * step or w
+    if step == 1 or hh < step or ww < step:
+        return image.copy()
+    return image[:hh, :ww].reshape(hh // step, step, ww // step, step, 3).mean(axis=(1, 3))
+
+
+class BatchManager:
+    """Batches over one JobManager. The CLI runs one in-process; the service holds one."""
+
+    def __init__(self, settings: Settings, jobs: JobManager, store: Store):
+        self.settings = settings
+        self.jobs = jobs
+        self.store = store
+        self._batches: dict[str, Batch] = {}
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._references: dict[str, np.ndarray | None] = {}
+        for data in store.load_batches():
+            self._restore(data)
+        self._watcher = threading.Thread(target=self._watch, name="batch-watcher", daemon=True)
+        self._watcher.start()
+
+    # --- creation -------------------------------------------------------------------------------
+    def create(self, source: Path | None, options: BatchOptions, *, owner: str | None = None,
+               scenes: list[tuple[str, dict]] | None = None, out_dir: Path | None = None,
+               reference_file: Path | None = None, reference_scene=None) -> Batch:
+        """Read the submissions (a folder or zip at source, or (student, scene) pairs), validate
+        each, and queue one job per valid submission. Raises BatchInputError when the batch
+        itself cannot run."""
+        batch_id = uuid.uuid4().hex[:12]
+        root = self.store.batch_dir(batch_id)
+        input_dir = root / "input"
+        out = Path(out_dir) if out_dir else root / "out"
+        try:
+            if scenes is not None:
+                subs = self._write_json_submissions(scenes, input_dir)
+            else:
+                subs = read_submissions(Path(source), input_dir, self.settings)
+            reference = self._reference(batch_id, root, options, reference_file, reference_scene)
+        except BaseException:
+            shutil.rmtree(root, ignore_errors=True)
+            raise
+        rows, jobs = [], []
+        for sub in subs:
+            prep = prepare(sub, options, self.settings)
+            if prep.errors:
+                rows.append(SubmissionRow(student=sub.student, status="invalid", errors=prep.errors,
+                                          notes=prep.notes))
+                continue
+            job_id = _job_id(batch_id, sub.student, 0)
+            rows.append(SubmissionRow(student=sub.student, status="queued", job_id=job_id,
+                                      notes=prep.notes, warnings=prep.warnings,
+                                      width=prep.scene.render.width, height=prep.scene.render.height))
+            jobs.append((sub, prep, job_id))
+        record = BatchRecord(id=batch_id, name=options.name or f"batch {batch_id}", owner=owner,
+                             created_at=time.time(), options=options, reference=reference,
+                             rows=rows, out_dir=str(out), input_dir=str(input_dir))
+        batch = Batch(record)
+        # Persist the batch (with every job id) before its jobs exist: a restart in between
+        # creates the missing jobs under the same ids, never a second copy.
+        self.store.save_batch(batch_id, record.created_at, record.model_dump_json())
+        with self._lock:
+            self._batches[batch_id] = batch
+        for sub, prep, job_id in jobs:
+            self._submit_job(batch, sub.student, prep, job_id)
+        self._write_invalid_rows(batch)
+        return batch
+
+    def _write_json_submissions(self, scenes: list[tuple[str, dict]], input_dir: Path) -> list[Submission]:
+        """JSON submissions become files like a zip's, so both take one path from here on."""
+        subs, seen = [], set()
+        for student, scene in scenes:
+            if student in seen:
+                subs.append(Submission(student, errors=[f"student: {student!r} submitted twice"]))
+                continue
+            seen.add(student)
+            folder = input_dir / report.student_dirname(student)
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / "scene.json"
+            path.write_text(json.dumps(scene), encoding="utf-8")
+            subs.append(Submission(student, folder=folder, scene_file=path))
+        if not subs:
+            raise BatchInputError(["submissions: must hold at least one submission"])
+        if len(subs) > self.settings.batch_max_submissions:
+            raise BatchInputError([f"submissions: {len(subs)} exceed the limit of "
+                                   f"{self.settings.batch_max_submissions} (setting "
+                                   f"PAINTFARM_BATCH_MAX_SUBMISSIONS)"])
+        return subs
+
+    def _reference(self, batch_id: str, root: Path, options: BatchOptions, reference_file,
+                   reference_scene) -> Reference | None:
+        if reference_file is not None:
+            try:
+                image = grading.load_reference(reference_file)
+            except (grading.ReferenceImageError, OSError, ValueError) as err:
+                raise BatchInputError([f"reference: {err}"]) from None
+            root.mkdir(parents=True, exist_ok=True)
+            np.save(root / "reference.npy", image)
+            self._references[batch_id] = image
+            return Reference(kind="file", path=str(root / "reference.npy"))
+        if reference_scene is not None:
+            data = reference_scene.model_dump(mode="json")
+            data["render"]["spp"] = self.settings.batch_reference_spp
+            scene = parse_scene(data)
+            over = scene_limits(scene, self.settings, "reference")
+            if over:
+                raise BatchInputError(over)
+            job = self.jobs.create(scene, f"batch {batch_id}: reference", options.priority + 1,
+                                   options.tile_size, None, None, [], job_id=f"{batch_id}-reference")
+            return Reference(kind="job", job_id=job.id)
+        if options.reference_job is not None:
+            try:
+                self.jobs.get(options.reference_job)
+            except JobNotFound:
+                raise BatchInputError([f"reference_job: no job {options.reference_job!r}"]) from None
+            return Reference(kind="job", job_id=options.reference_job)
+        return None
+
+    def _submit_job(self, batch: Batch, student: str, prep: Prepared, job_id: str) -> None:
+        o = batch.record.options
+        self.jobs.create(prep.scene, f"{batch.record.name}: {student}", o.priority, o.tile_size,
+                         o.time_limit_s, o.target_error, prep.warnings, job_id=job_id,
+                         scene_dir=str(self._scene_dir(batch, student)))
+
+    def _scene_dir(self, batch: Batch, student: str) -> Path:
+        return Path(batch.record.input_dir) / report.student_dirname(student)
+
+    # --- queries --------------------------------------------------------------------------------
+    def get(self, batch_id: str) -> Batch:
+        try:
+            return self._batches[batch_id]
+        except KeyError:
+            raise BatchNotFound(batch_id) from None
+
+    def list(self) -> list[Batch]:
+        with self._lock:
+            return sorted(self._batches.values(), key=lambda b: -b.record.created_at)
+
+    def progress(self, batch: Batch) -> tuple[float, float | None]:
+        """(fraction done in [0, 1], ETA seconds or None), from the jobs' own progress."""
+        rows = batch.record.rows
+        if not rows:
+            return 1.0, 0.0
+        total, eta = 0.0, 0.0
+        for r in rows:
+            if r.student in batch.record.written or r.status == "invalid":
+                total += 1.0
+                continue
+            try:
+                view = job_view(self.jobs.get(r.job_id))
+            except JobNotFound:
+                continue
+            total += view.progress.fraction
+            eta = None if eta is None or view.eta_s is None else eta + view.eta_s
+        fraction = total / len(rows)
+        if batch.record.status in ("done", "canceled"):
+            return 1.0, 0.0
+        # Jobs run side by side on one pool: the sum of their ETAs over-counts by the number
+        # running at once.
+        parallel = max(1, min(self.settings.max_running_jobs,
+                              sum(r.status == "running" for r in rows)))
+        return min(1.0, fraction), None if eta is None else eta / parallel
+
+    # --- control ----------------------------------------------------------------------------------
+    def cancel(self, batch_id: str) -> Batch:
+        batch = self.get(batch_id)
+        with batch.lock:
+            if batch.record.status in ("done", "canceled"):
+                raise JobConflict(f"batch {batch_id} is already {batch.record.status}")
+            batch.record.canceled = True
+            for r in batch.record.rows:
+                if r.job_id and r.student not in batch.record.written:
+                    try:
+                        self.jobs.cancel(r.job_id)
+                    except (JobConflict, JobNotFound):
+                        pass
+            self._changed(batch)
+        return batch
+
+    def rerun(self, batch_id: str, student: str) -> Batch:
+        """Render one submission again (validated again from its stored files): the same seed,
+        so the same image, bit for bit."""
+        batch = self.get(batch_id)
+        with batch.lock:
+            try:
+                row = batch.row(student)
+            except KeyError:
+                raise KeyError(student) from None
+            if row.status not in report.FINISHED_STATUSES or (row.job_id and student not in
+                                                              batch.record.written and
+                                                              row.status != "invalid"):
+                raise JobConflict(f"submission {student!r} is still {row.status}")
+            folder = self._scene_dir(batch, student)
+            scene_files = sorted(p for p in folder.rglob("*.json")) if folder.is_dir() else []
+            sub = Submission(student, folder=folder,
+                             scene_file=scene_files[0] if len(scene_files) == 1 else None,
+                             errors=[] if len(scene_files) == 1 else row.errors)
+            prep = prepare(sub, batch.record.options, self.settings)
+            n = batch.record.reruns.get(student, 0) + 1
+            batch.record.reruns[student] = n
+            batch.record.written = [s for s in batch.record.written if s != student]
+            batch.record.canceled = False
+            batch.record.status = "running"
+            batch.record.finished_at = None
+            if prep.errors:
+                batch.replace_row(SubmissionRow(student=student, status="invalid",
+                                                errors=prep.errors, notes=prep.notes))
+                self._write_row(batch, batch.row(student), None, None)
+            else:
+                job_id = _job_id(batch.id, student, n)
+                batch.replace_row(SubmissionRow(student=student, status="queued", job_id=job_id,
+                                                notes=prep.notes, warnings=prep.warnings,
+                                                width=prep.scene.render.width,
+                                                height=prep.scene.render.height))
+                self._persist(batch)
+                self._submit_job(batch, student, prep, job_id)
+            self._changed(batch)
+        return batch
+
+    def shutdown(self) -> None:
+        self._stopping.set()
+        self._watcher.join(timeout=5)
+
+    def wait(self, batch_id: str, timeout: float | None = None, on_change=None) -> Batch:
+        """Block until the batch is finished (for the CLI); on_change(batch) after each change."""
+        batch = self.get(batch_id)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        seen = -1
+        while batch.record.status not in ("done", "canceled"):
+            if on_change and batch.version != seen:
+                seen = batch.version
+                on_change(batch)
+            if deadline is not None and time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        if on_change:
+            on_change(batch)
+        return batch
+
+    # --- output files -------------------------------------------------------------------------------
+    def report_files(self, batch_id: str) -> Path:
+        """The batch's output folder with report.csv, report.json, contact_sheet.png and
+        index.html up to date."""
+        batch = self.get(batch_id)
+        with batch.lock:
+            if batch.report_version != batch.version:
+                self._write_report(batch)
+            return Path(batch.record.out_dir)
+
+    def results_zip(self, batch_id: str) -> Path:
+        """Every output file of the batch in one zip (rebuilt when the batch changed)."""
+        batch = self.get(batch_id)
+        out = self.report_files(batch_id)
+        target = self.store.batch_dir(batch_id) / "results.zip"
+        with batch.lock:
+            if batch.zip_version != batch.version or not target.exists():
+                tmp = target.with_suffix(".tmp")
+                with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+                    for path in sorted(out.rglob("*")):
+                        if path.is_file():
+                            zf.write(path, path.relative_to(out).as_posix())
+                tmp.replace(target)
+                batch.zip_version = batch.version
+        return target
+
+    def _write_report(self, batch: Batch) -> None:
+        rec = batch.record
+        self._ensure_thumbnails(batch)
+        report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
+                            options=self._options_view(batch))
+        batch.report_version = batch.version
+
+    def _options_view(self, batch: Batch) -> dict:
+        o = batch.record.options.model_dump()
+        o["reference"] = batch.record.reference is not None
+        return o
+
+    def _ensure_thumbnails(self, batch: Batch) -> None:
+        """After a restart the thumbnails come back from the written EXR files."""
+        for student in batch.record.written:
+            if student not in batch.thumbs:
+                path = Path(batch.record.out_dir) / report.student_dirname(student) / "image.exr"
+                try:
+                    from tracer import read_image
+                    batch.thumbs[student] = thumbnail(read_image(path))
+                except Exception:
+                    batch.thumbs[student] = None
+
+    def _write_row(self, batch: Batch, row: SubmissionRow, image, scene: dict | None,
+                   grade=None) -> None:
+        rec = batch.record
+        with_ref = rec.reference is not None
+        row = report.score(report.apply_grade(row, grade), with_reference=with_ref,
+                           pass_flip=rec.options.pass_flip)
+        report.write_submission(Path(rec.out_dir) / report.student_dirname(row.student), row,
+                                image, scene, grade, with_reference=with_ref,
+                                pass_flip=rec.options.pass_flip)
+        batch.replace_row(row)
+        batch.thumbs[row.student] = thumbnail(image) if image is not None else None
+        if row.student not in rec.written:
+            rec.written.append(row.student)
+
+    def _write_invalid_rows(self, batch: Batch) -> None:
+        with batch.lock:
+            for row in batch.record.rows:
+                if row.status == "invalid" and row.student not in batch.record.written:
+                    self._write_row(batch, row, None, None)
+            self._changed(batch)
+
+    # --- watching ------------------------------------------------------------------------------------
+    def _watch(self) -> None:
+        while not self._stopping.wait(WATCH_INTERVAL_S):
+            for batch in self.list():
+                if batch.record.status in ("done", "canceled"):
+                    continue
+                try:
+                    self._update(batch)
+                except Exception as err:  # one broken batch must not stop the others
+                    with batch.lock:
+                        batch.record.status = "canceled"
+                        batch.record.finished_at = time.time()
+                        for r in batch.record.rows:
+                            if r.student not in batch.record.written:
+                                r.errors.append(f"batch: {type(err).__name__}: {err}")
+                        self._changed(batch)
+
+    def _reference_image(self, batch: Batch) -> tuple[bool, np.ndarray | None]:
+        """(ready, image): ready is False while a reference job still renders; image None when
+        there is no reference or it failed."""
+        ref = batch.record.reference
+        if ref is None:
+            return True, None
+        if batch.id in self._references:
+            return True, self._references[batch.id]
+        if ref.kind == "file":
+            self._references[batch.id] = np.load(ref.path)
+            return True, self._references[batch.id]
+        try:
+            job = self.jobs.get(ref.job_id)
+        except JobNotFound:
+            self._references[batch.id] = None
+            return True, None
+        if job.status not in FINISHED:
+            return False, None
+        self._references[batch.id] = self.jobs.film_image(ref.job_id) \
+            if job.status == JobStatus.done else None
+        return True, self._references[batch.id]
+
+    def _update(self, batch: Batch) -> None:
+        with batch.lock:
+            rec = batch.record
+            changed = False
+            ready, ref_image = self._reference_image(batch)
+            for row in list(rec.rows):
+                if row.job_id is None or row.student in rec.written:
+                    continue
+                try:
+                    job = self.jobs.get(row.job_id)
+                except JobNotFound:
+                    self._write_row(batch, row.model_copy(update={
+                        "status": "failed", "errors": [f"job: {row.job_id} was deleted"]}), None, None)
+                    changed = True
+                    continue
+                live = self._row_from_job(row, job)
+                if job.status in FINISHED and ready:
+                    image = self.jobs.film_image(job.id)
+                    grade = None
+                    if ref_image is not None and image is not None and job.status == JobStatus.done:
+                        grade = grading.grade(image, ref_image)
+                    elif rec.reference is not None and job.status == JobStatus.done:
+                        live = live.model_copy(update={"notes": live.notes + [
+                            "not graded: the reference image is not available"]})
+                    self._write_row(batch, live, image, job.scene.model_dump(mode="json"), grade)
+                    changed = True
+                elif live != row:
+                    batch.replace_row(live)
+                    changed = True
+            if all(r.student in rec.written for r in rec.rows):
+                rec.status = "canceled" if rec.canceled else "done"
+                rec.finished_at = time.time()
+                self._changed(batch)
+                self._write_report(batch)
+            elif changed:
+                if rec.status == "queued":
+                    rec.status = "running"
+                self._changed(batch)
+
+    @staticmethod
+    def _row_from_job(row: SubmissionRow, job) -> SubmissionRow:
+        v = job_view(job)
+        last = next((p.relmse for p in reversed(v.convergence) if p.relmse is not None), None)
+        status = v.status if v.status in report.STATUSES else row.status
+        return row.model_copy(update={
+            "status": status, "stop_reason": v.stop_reason,
+            "errors": [v.error] if v.error else [], "warnings": v.warnings,
+            "spp": v.progress.spp_done, "seconds": v.elapsed_s, "samples_per_s": v.samples_per_s,
+            "invalid_samples": v.invalid_samples, "relmse_estimate": last})
+
+    def _persist(self, batch: Batch) -> None:
+        self.store.save_batch(batch.id, batch.record.created_at, batch.record.model_dump_json())
+
+    def _changed(self, batch: Batch) -> None:
+        self._persist(batch)
+        batch.version += 1
+
+    # --- restart -----------------------------------------------------------------------------------------
+    def _restore(self, data: str) -> None:
+        """Bring back a persisted batch: its jobs resumed with the job manager; a valid
+        submission whose job was never created (the service stopped in between) gets it now,
+        under the id it was given."""
+        try:
+            record = BatchRecord.model_validate_json(data)
+        except Exception:
+            return  # unreadable record: nothing to resume (its files stay on disk)
+        batch = Batch(record)
+        self._batches[record.id] = batch
+        if record.status in ("done", "canceled"):
+            return
+        for row in record.rows:
+            if row.job_id is None or row.student in record.written:
+                continue
+            try:
+                self.jobs.get(row.job_id)
+            except JobNotFound:
+                folder = self._scene_dir(batch, row.student)
+                scene_files = sorted(folder.rglob("*.json")) if folder.is_dir() else []
+                sub = Submission(row.student, folder=folder,
+                                 scene_file=scene_files[0] if len(scene_files) == 1 else None)
+                prep = prepare(sub, record.options, self.settings)
+                if prep.errors:
+                    batch.replace_row(row.model_copy(update={"status": "invalid",
+                                                             "errors": prep.errors, "job_id": None}))
+                else:
+                    self._submit_job(batch, row.student, prep, row.job_id)
+        self._write_invalid_rows(batch)

@@ -1,0 +1,329 @@
+"""A course's submissions, read safely: a folder or a .zip in, one Submission per student out.
+
+Each top-level entry is one submission: a file ``<student>.json`` or a folder ``<student>/``
+holding exactly one scene JSON (plus the mesh files it references). ``__MACOSX/`` and dot-files
+are ignored; a single top-level folder that wraps everything (what "compress folder" makes) is
+looked through.
+
+Everything is copied into the batch's own folder first (``dest/<student>/...``), so a batch is
+self-contained: a restart re-reads the same bytes, and a student who edits a file after the
+deadline changes nothing. Whatever is wrong with one submission becomes that submission's errors;
+only input that cannot be read at all, or that breaks a batch-wide cap, raises BatchInputError.
+
+Hostile input, and what stops it:
+- zip slip: an entry name that is absolute, has a drive letter, a ``..`` component or a NUL is
+  never written; its submission gets the error instead.
+- symlinks (zip entries marked as links, or links in a folder) are never followed nor copied.
+- zip bombs: caps on the entry count and the total uncompressed size (batch-wide), and per file
+  on the size and the compression ratio. Sizes are counted while decompressing, so a header that
+  lies about its size does not help.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from .config import Settings
+from .report import student_dirname
+
+#: Entries that archivers add and nobody submitted.
+IGNORED_TOP_LEVEL = ("__MACOSX",)
+#: Read and write in chunks of this size, so caps are checked while decompressing.
+CHUNK_BYTES = 1 << 20
+#: Files smaller than this are never judged by their compression ratio (tiny files of zeros
+#: compress thousands of times and are harmless).
+RATIO_MIN_BYTES = 1 << 20
+
+
+class BatchInputError(ValueError):
+    """The batch itself cannot run (unreadable input, a batch-wide cap). ``errors``: one line each."""
+
+    def __init__(self, errors: list[str]):
+        self.errors = errors
+        super().__init__("; ".join(errors))
+
+
+@dataclass
+class Submission:
+    """One student's entry: where its copied files are, and what was wrong with it so far."""
+    student: str
+    folder: Path | None = None          # dest/<student>/, the submission's copied files
+    scene_file: Path | None = None      # the one scene JSON inside folder
+    errors: list[str] = field(default_factory=list)
+
+
+def _ignored(name: str) -> bool:
+    return name.startswith(".") or name in IGNORED_TOP_LEVEL
+
+
+def unsafe_name(parts: tuple[str, ...]) -> str | None:
+    """Why a relative path may not be written, or None if it is safe."""
+    for p in parts:
+        if p in ("", ".", ".."):
+            return "path escapes its folder ('..' or an empty component)"
+        if "\x00" in p:
+            return "path contains a NUL byte"
+        if len(p.encode("utf-8", "surrogateescape")) > 255:
+            return "path component longer than 255 bytes"
+    return None
+
+
+def student_id_problem(student: str) -> str | None:
+    """Why a student id cannot name a folder of its own, or None."""
+    if unsafe_name((student,)):
+        return unsafe_name((student,))
+    if "/" in student or "\\" in student:
+        return "contains a path separator"
+    if any(ord(c) < 32 for c in student):
+        return "contains a control character"
+    return None
+
+
+# --- zip ------------------------------------------------------------------------------------------
+def _entry_parts(info: zipfile.ZipInfo) -> tuple[tuple[str, ...], str | None]:
+    """The entry's path components, and why it is unsafe (None if safe)."""
+    name = info.filename.replace("\\", "/")
+    if name.startswith("/") or (len(name) > 1 and name[1] == ":"):
+        return tuple(p for p in name.split("/") if p), "absolute path refused"
+    parts = tuple(name.rstrip("/").split("/"))
+    problem = unsafe_name(parts)
+    if problem:
+        return parts, problem
+    if stat.S_ISLNK(info.external_attr >> 16):
+        return parts, "symbolic link refused (links are never followed)"
+    return parts, None
+
+
+def _copy_capped(src, dst: Path, limit: int, what: str, settings: Settings, budget: list[int],
+                 compressed: int | None = None) -> None:
+    """Copy a stream to dst, counting bytes against the per-file cap, the ratio cap and the
+    batch's remaining total (budget[0])."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    written = 0
+    with open(dst, "wb") as out:
+        while True:
+            chunk = src.read(CHUNK_BYTES)
+            if not chunk:
+                break
+            written += len(chunk)
+            if written > limit:
+                raise _FileRefused(f"{what}: larger than {limit} bytes (setting "
+                                   f"PAINTFARM_BATCH_MAX_FILE_BYTES)")
+            if compressed is not None and written > RATIO_MIN_BYTES and \
+                    written > settings.batch_max_compression_ratio * max(compressed, 1):
+                raise _FileRefused(f"{what}: compressed more than "
+                                   f"{settings.batch_max_compression_ratio}:1, refused as a zip "
+                                   f"bomb (setting PAINTFARM_BATCH_MAX_COMPRESSION_RATIO)")
+            budget[0] -= len(chunk)
+            if budget[0] < 0:
+                raise BatchInputError([f"input: more than {settings.batch_max_total_bytes} bytes "
+                                       f"uncompressed (setting PAINTFARM_BATCH_MAX_TOTAL_BYTES)"])
+            out.write(chunk)
+
+
+class _FileRefused(Exception):
+    pass
+
+
+def _unpack_zip(path: Path, staging: Path, settings: Settings) -> dict[str, list[str]]:
+    """Extract the safe entries of a zip into staging; return errors keyed by top-level name."""
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as err:
+        raise BatchInputError([f"input: not a readable zip file ({err})"]) from None
+    errors: dict[str, list[str]] = {}
+    with zf:
+        infos = zf.infolist()
+        if len(infos) > settings.batch_max_entries:
+            raise BatchInputError([f"input: {len(infos)} zip entries exceed the limit of "
+                                   f"{settings.batch_max_entries} (setting PAINTFARM_BATCH_MAX_ENTRIES)"])
+        budget = [settings.batch_max_total_bytes]
+        for info in infos:
+            parts, problem = _entry_parts(info)
+            if not parts or _ignored(parts[0]):
+                continue
+            if any(p.startswith(".") for p in parts[1:]) and not problem:
+                continue  # dot-files inside a submission (.DS_Store, .git) are not part of it
+            # A name that is unsafe from its first component on belongs to no student: its
+            # whole name becomes the row, so the staff see exactly what was sent.
+            absolute = problem == "absolute path refused" or unsafe_name(parts[:1]) is not None
+            top = info.filename if absolute else parts[0]
+            if problem:
+                errors.setdefault(top, []).append(f"{info.filename}: {problem}")
+                continue
+            if info.is_dir():
+                (staging.joinpath(*parts)).mkdir(parents=True, exist_ok=True)
+                continue
+            try:
+                with zf.open(info) as src:
+                    _copy_capped(src, staging.joinpath(*parts), settings.batch_max_file_bytes,
+                                 info.filename, settings, budget, info.compress_size)
+            except _FileRefused as err:
+                staging.joinpath(*parts).unlink(missing_ok=True)
+                errors.setdefault(top, []).append(str(err))
+            except (zipfile.BadZipFile, RuntimeError, OSError, EOFError) as err:
+                # RuntimeError: an encrypted entry; BadZipFile: a CRC mismatch.
+                staging.joinpath(*parts).unlink(missing_ok=True)
+                errors.setdefault(top, []).append(f"{info.filename}: cannot be extracted ({err})")
+    return errors
+
+
+# --- folder ---------------------------------------------------------------------------------------
+def _copy_folder(src: Path, staging: Path, settings: Settings) -> dict[str, list[str]]:
+    """Copy a submissions folder into staging, never following links."""
+    errors: dict[str, list[str]] = {}
+    budget = [settings.batch_max_total_bytes]
+    count = 0
+    for root, dirs, files in os.walk(src, followlinks=False):
+        rel = Path(root).relative_to(src)
+        dirs[:] = [d for d in dirs if not (rel == Path(".") and _ignored(d)) and not
+                   (rel != Path(".") and d.startswith("."))]
+        for name in [*dirs, *files]:
+            p = Path(root) / name
+            relp = p.relative_to(src)
+            top = relp.parts[0]
+            if len(relp.parts) == 1 and _ignored(name):
+                continue
+            if len(relp.parts) > 1 and name.startswith("."):
+                continue
+            count += 1
+            if count > settings.batch_max_entries:
+                raise BatchInputError([f"input: more than {settings.batch_max_entries} files "
+                                       f"(setting PAINTFARM_BATCH_MAX_ENTRIES)"])
+            if p.is_symlink():
+                errors.setdefault(top, []).append(f"{relp.as_posix()}: symbolic link refused "
+                                                  "(links are never followed)")
+                if name in dirs:
+                    dirs.remove(name)
+                continue
+            if name in dirs:
+                (staging / relp).mkdir(parents=True, exist_ok=True)
+                continue
+            try:
+                with open(p, "rb") as f:
+                    _copy_capped(f, staging / relp, settings.batch_max_file_bytes,
+                                 relp.as_posix(), settings, budget)
+            except _FileRefused as err:
+                (staging / relp).unlink(missing_ok=True)
+                errors.setdefault(top, []).append(str(err))
+            except OSError as err:
+                errors.setdefault(top, []).append(f"{relp.as_posix()}: cannot be read ({err.strerror})")
+    return errors
+
+
+# --- submissions ------------------------------------------------------------------------------------
+def _wrapper(staging: Path) -> Path:
+    """Look through one folder that wraps everything: it holds folders or several JSON files
+    (one student's folder holds one JSON file and perhaps meshes, never other folders of
+    scenes)."""
+    entries = [e for e in staging.iterdir() if not _ignored(e.name)]
+    if len(entries) == 1 and entries[0].is_dir():
+        inner = [e for e in entries[0].iterdir() if not _ignored(e.name)]
+        jsons = [e for e in inner if e.is_file() and e.suffix.lower() == ".json"]
+        if any(e.is_dir() for e in inner) or len(jsons) > 1:
+            return entries[0]
+    return staging
+
+
+def read_submissions(source: Path, dest: Path, settings: Settings) -> list[Submission]:
+    """Copy the submissions in source (a folder or a .zip) into dest and split them per student.
+
+    Raises BatchInputError when source cannot be read at all or breaks a batch-wide cap."""
+    source = Path(source)
+    if not source.exists():
+        raise BatchInputError([f"input: {source} does not exist"])
+    staging = dest.parent / (dest.name + ".staging")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    try:
+        if source.is_dir():
+            errors = _copy_folder(source, staging, settings)
+        elif zipfile.is_zipfile(source):
+            errors = _unpack_zip(source, staging, settings)
+        else:
+            raise BatchInputError([f"input: {source} is neither a folder nor a .zip file"])
+        root = _wrapper(staging)
+        if root is not staging:
+            prefix = root.name
+            errors = {k: v for k, v in errors.items() if k != prefix} | \
+                     {_strip(line, prefix): [line] for line in errors.get(prefix, [])}
+        subs = _split(root, errors)
+        if len(subs) > settings.batch_max_submissions:
+            raise BatchInputError([f"input: {len(subs)} submissions exceed the limit of "
+                                   f"{settings.batch_max_submissions} (setting "
+                                   f"PAINTFARM_BATCH_MAX_SUBMISSIONS)"])
+        if not subs:
+            raise BatchInputError(["input: no submissions found (expected <student>.json files "
+                                   "or <student>/ folders)"])
+        dest.mkdir(parents=True, exist_ok=True)
+        for sub in subs:
+            if sub.folder is not None:
+                target = dest / student_dirname(sub.student)
+                shutil.rmtree(target, ignore_errors=True)
+                shutil.move(str(sub.folder), str(target))
+                if sub.scene_file is not None:
+                    sub.scene_file = target / sub.scene_file.relative_to(sub.folder)
+                sub.folder = target
+        return subs
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _strip(line: str, prefix: str) -> str:
+    """The top-level name of an error line below a wrapper folder."""
+    rest = line[len(prefix) + 1:] if line.startswith(prefix + "/") else line
+    return rest.split("/", 1)[0].split(":", 1)[0]
+
+
+def _split(root: Path, errors: dict[str, list[str]]) -> list[Submission]:
+    """One Submission per top-level entry of root (plus one per entry refused while copying)."""
+    subs: dict[str, Submission] = {}
+    holding = root / ".submissions"   # each file submission moves into a folder of its own
+    for entry in sorted(root.iterdir(), key=lambda p: p.name):
+        if _ignored(entry.name):
+            continue
+        if entry.is_dir():
+            student = entry.name
+            sub = subs.setdefault(student, Submission(student))
+            if sub.folder is not None or sub.scene_file is not None:
+                sub.errors.append(f"submission: both {student}.json and {student}/ were submitted")
+                continue
+            sub.folder = entry
+            scenes = sorted(p for p in entry.rglob("*") if p.is_file() and p.suffix.lower() == ".json")
+            if not scenes:
+                sub.errors.append("submission: no scene file (expected one .json file in the folder)")
+            elif len(scenes) > 1:
+                names = ", ".join(p.relative_to(entry).as_posix() for p in scenes)
+                sub.errors.append(f"submission: {len(scenes)} scene files ({names}); expected exactly one")
+            else:
+                sub.scene_file = scenes[0]
+        elif entry.suffix.lower() == ".json":
+            student = entry.name[:-5]
+            sub = subs.setdefault(student, Submission(student))
+            if sub.folder is not None:
+                sub.errors.append(f"submission: both {student}.json and {student}/ were submitted")
+                continue
+            folder = holding / student
+            folder.mkdir(parents=True, exist_ok=True)
+            sub.folder, sub.scene_file = folder, folder / entry.name
+            shutil.move(str(entry), str(sub.scene_file))
+        else:
+            sub = subs.setdefault(entry.name, Submission(entry.name))
+            sub.errors.append(f"submission: {entry.name} is not a scene (expected <student>.json "
+                              "or a folder <student>/)")
+    for top, lines in errors.items():
+        sub = subs.setdefault(top, Submission(top))
+        sub.errors.extend(lines)
+    for sub in subs.values():
+        problem = student_id_problem(sub.student)
+        if problem:
+            sub.errors.insert(0, f"student: {sub.student!r} cannot be a student id ({problem})")
+        if sub.errors or problem:
+            sub.scene_file = None
+            if problem:
+                sub.folder = None
+    return sorted(subs.values(), key=lambda s: s.student)
