@@ -52,3 +52,32 @@ class Settings(BaseModel):
                 values[name] = env
         values.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**values)
+
+
+# --- Batch reports and grading (fixed presentation and metric choices, not settings) -----------
+#: PSNR of two identical display images is infinite, which JSON cannot hold: they report this
+#: instead. It lies above any finite PSNR of 8-bit images (one code off in one channel of a
+#: 4096x4096 image scores ~125 dB), so a sort by PSNR still puts identical images first.
+PSNR_IDENTICAL_DB = 200.0
+#: HDR-FLIP picks its exposure range from the reference's luminance and exits the process when
+#: the reference is (near) black: below this peak luminance the range is taken from the test
+#: image instead (FLIP clamps the median at float32 epsilon, 1.19e-7; this keeps a margin).
+FLIP_BLACK_LUMINANCE = 2.4e-7
+#: Contact sheet: each cell is a THUMB_PX square thumbnail (aspect kept, centred) above a
+#: label strip of two text lines (student id; status badge), SHEET_COLUMNS cells per row.
+THUMB_PX = 128
+SHEET_COLUMNS = 6
+SHEET_PADDING_PX = 8
+SHEET_LABEL_PX = 36
+SHEET_FONT_PX = 12
+SHEET_TITLE_PX = 28
+#: Fonts tried in order for labels (DejaVu draws Latin, Greek, Cyrillic, Arabic, Hebrew; .ci/run
+#: installs fonts-dejavu-core); Pillow's own default font when none is found.
+SHEET_FONTS = ("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+               "/usr/share/fonts/dejavu/DejaVuSans.ttf")
+#: Badge colour (RGB) per submission status.
+STATUS_COLOURS = {"done": (46, 139, 87), "invalid": (214, 120, 0), "failed": (200, 30, 45),
+                  "canceled": (110, 110, 110), "queued": (70, 110, 190), "running": (70, 110, 190)}
+#: Student ids longer than this (UTF-8 bytes) are cut, plus a hash, to name their output folder
+#: (ext4 and most file systems allow 255 bytes per name).
+MAX_DIRNAME_BYTES = 120

@@ -1,0 +1,320 @@
+"""A batch's report files: one row per submission, Gradescope's results.json, the CSV and JSON
+report, the contact sheet and the HTML page (the two last in contact_sheet.py, report_html.py).
+
+Everything here is a pure function of rows, images and dicts: the batch machinery decides what
+the rows say, this module only writes them down. Student ids and errors are hostile input
+(any Unicode, `..`, `<script>`, `=cmd|...`): folder names, CSV cells and HTML are escaped.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import unicodedata
+from pathlib import Path
+from typing import Any, Iterable, Literal
+
+import numpy as np
+from pydantic import BaseModel, field_validator
+
+from service.config import MAX_DIRNAME_BYTES
+from service.grading import Grade
+from tracer import write_image
+
+#: Every status a row can have, finished ones first (the order of counts and of the page's tally).
+STATUSES = ("done", "invalid", "failed", "canceled", "queued", "running")
+FINISHED_STATUSES = ("done", "invalid", "failed", "canceled")
+
+
+class SubmissionRow(BaseModel):
+    """One submission's line of the report (the batch contract)."""
+    student: str
+    status: Literal["queued", "running", "done", "invalid", "failed", "canceled"]
+    stop_reason: str | None = None          # spp | target_error | time_limit | canceled | failed
+    errors: list[str] = []                  # "field: rule", exactly as /jobs reports them
+    warnings: list[str] = []
+    notes: list[str] = []                   # e.g. "size capped from 1024x768 to 256x192 ..."
+    job_id: str | None = None
+    width: int | None = None
+    height: int | None = None
+    spp: int | None = None                  # samples per pixel done
+    seconds: float | None = None            # render time of its job
+    samples_per_s: float | None = None
+    invalid_samples: int | None = None
+    relmse_estimate: float | None = None    # the film's own estimate
+    relmse_ref: float | None = None         # with a reference only
+    flip: float | None = None
+    psnr: float | None = None
+    score: float | None = None              # Gradescope score: the sum of the tests' scores
+
+    @field_validator("seconds", "samples_per_s", "relmse_estimate", "relmse_ref", "flip", "psnr",
+                     "score")
+    @classmethod
+    def _finite_or_none(cls, value: float | None) -> float | None:
+        # JSON has no NaN or infinity: a figure that is not a number is no figure.
+        return value if value is None or math.isfinite(value) else None
+
+
+#: report.csv's columns, in order. The reference columns are always there (empty without a
+#: reference) so that a course's scripts read every batch's CSV the same way.
+CSV_COLUMNS = ("student", "status", "stop_reason", "errors", "warnings", "width", "height", "spp",
+               "seconds", "samples_per_s", "invalid_samples", "relmse_estimate",
+               "relmse_ref", "flip", "psnr", "score", "notes", "job_id")
+#: Lists in a CSV cell are joined with this.
+CSV_LIST_SEPARATOR = " | "
+_TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id"}
+#: A spreadsheet runs a cell that starts with one of these as a formula (OWASP "CSV injection");
+#: the apostrophe is in the set so that guard_cell stays reversible.
+_FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r", "'")
+
+
+# --- Scores (Gradescope's results.json) ----------------------------------------------------------
+
+TEST_VALID = "scene is valid"
+TEST_CLEAN = "renders without invalid samples"
+TEST_REFERENCE = "matches the reference"
+
+
+def _test(name: str, passed: bool, output: str, max_score: float = 1.0) -> dict:
+    return {"name": name, "score": max_score if passed else 0.0, "max_score": max_score,
+            "status": "passed" if passed else "failed", "output": output}
+
+
+def _lines(title: str, items: Iterable[str]) -> str:
+    items = list(items)
+    return title + "".join(f"\n  {item}" for item in items)
+
+
+def _render_output(row: SubmissionRow) -> tuple[bool, str]:
+    """Did it render cleanly, and what to tell the student."""
+    if row.status == "invalid":
+        return False, "not rendered: the scene is invalid"
+    if row.status == "failed":
+        return False, _lines("the render failed:", row.errors or ["(no error recorded)"])
+    if row.status == "canceled":
+        return False, "the render was canceled before it finished"
+    if row.status != "done":
+        return False, "not rendered yet"
+    if row.invalid_samples:
+        return False, (f"{row.invalid_samples} invalid samples (NaN, infinite or negative "
+                       f"radiance) were dropped: look for a division by zero or a bad normal")
+    return True, "no invalid samples"
+
+
+def _reference_test(row: SubmissionRow, pass_flip: float | None) -> dict:
+    if row.flip is None:
+        return _test(TEST_REFERENCE, False, "not compared: the scene has no finished image",
+                     max_score=1.0 if pass_flip is not None else 0.0)
+    figures = (f"FLIP {row.flip:.4f}, relMSE {_fmt(row.relmse_ref)}, PSNR {_fmt(row.psnr)} dB "
+               f"against the reference")
+    if pass_flip is None:
+        # No threshold given: the figures inform the staff, the test counts for nothing.
+        return _test(TEST_REFERENCE, True, figures + " (no pass threshold: not scored)",
+                     max_score=0.0)
+    passed = row.flip <= pass_flip
+    return _test(TEST_REFERENCE, passed,
+                 f"{figures}: {'within' if passed else 'above'} the threshold {pass_flip:g}")
+
+
+def results_json(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None) -> dict:
+    """The submission's results.json in Gradescope's autograder format.
+
+    Tests (max_score 1 each): "scene is valid", "renders without invalid samples", and with a
+    reference "matches the reference" (FLIP <= pass_flip; without pass_flip it is shown with
+    max_score 0). score is the sum. "gradable" (PrairieLearn's idea) is false when there is no
+    image to grade: an invalid, failed or canceled submission."""
+    valid = row.status != "invalid"
+    tests = [_test(TEST_VALID, valid,
+                   _lines("the scene is valid", (f"warning: {w}" for w in row.warnings)) if valid
+                   else _lines(f"the scene is invalid ({len(row.errors)} errors):", row.errors))]
+    clean, output = _render_output(row)
+    tests.append(_test(TEST_CLEAN, clean, output))
+    if with_reference:
+        tests.append(_reference_test(row, pass_flip))
+    return {"score": sum(t["score"] for t in tests),
+            "execution_time": round(row.seconds, 3) if row.seconds is not None else 0.0,
+            "output": summary(row),
+            "gradable": row.status == "done",
+            "tests": tests}
+
+
+def score(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None) -> SubmissionRow:
+    """The row with its score set (the same sum as its results.json)."""
+    value = results_json(row, with_reference=with_reference, pass_flip=pass_flip)["score"]
+    return row.model_copy(update={"score": value})
+
+
+def apply_grade(row: SubmissionRow, grade: Grade | None) -> SubmissionRow:
+    """The row with a grade's figures (and its note, if any) filled in."""
+    if grade is None:
+        return row
+    notes = row.notes + ([grade.note] if grade.note else [])
+    return row.model_copy(update={"relmse_ref": grade.relmse, "flip": grade.flip,
+                                  "psnr": grade.psnr, "notes": notes})
+
+
+def summary(row: SubmissionRow) -> str:
+    """One paragraph about the submission, for results.json's output and the HTML page."""
+    if row.status == "invalid":
+        text = f"The scene is invalid ({len(row.errors)} errors); it was not rendered."
+    elif row.status == "done":
+        size = f"{row.width}x{row.height}" if row.width and row.height else "?"
+        text = (f"Rendered {size} at {row.spp} spp in {_fmt(row.seconds)} s "
+                f"(stopped by {row.stop_reason or 'spp'}).")
+    elif row.status == "failed":
+        text = "The render failed."
+    elif row.status == "canceled":
+        text = "The render was canceled."
+    else:
+        text = f"The submission is {row.status}."
+    return " ".join([text] + row.notes)
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.4g}"
+
+
+# --- Files of one submission ---------------------------------------------------------------------
+
+_UNSAFE_IN_NAMES = set('/\\:*?"<>|%')
+_WINDOWS_DEVICES = {"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(10)),
+                    *(f"LPT{i}" for i in range(10))}
+
+
+def _escape(ch: str) -> str:
+    return "".join(f"%{b:02X}" for b in ch.encode("utf-8", "surrogatepass"))
+
+
+def student_dirname(student: str) -> str:
+    """A folder name for a student id: one path component, the same on Linux, macOS and Windows,
+    distinct for distinct ids. Unsafe characters (separators, controls, a leading dot, trailing
+    dots or spaces, Windows' reserved names) become %XX of their UTF-8 bytes, as '%' itself does;
+    an id too long for a file name is cut and ends with "%~" and a hash of the whole id."""
+    if student == "":
+        return "%"   # cannot come from escaping: '%' is always followed by two hex digits there
+    out = []
+    for i, ch in enumerate(student):
+        unsafe = (ch in _UNSAFE_IN_NAMES or unicodedata.category(ch)[0] == "C"
+                  or (i == 0 and ch == ".") or (i == len(student) - 1 and ch in ". "))
+        out.append(_escape(ch) if unsafe else ch)
+    if student.split(".")[0].upper() in _WINDOWS_DEVICES:
+        out[0] = _escape(student[0])
+    name = "".join(out)
+    if len(name.encode("utf-8")) > MAX_DIRNAME_BYTES:
+        digest = hashlib.sha256(student.encode("utf-8", "surrogatepass")).hexdigest()[:16]
+        keep = name.encode("utf-8")[:MAX_DIRNAME_BYTES - 18].decode("utf-8", "ignore")
+        name = f"{keep}%~{digest}"
+    return name
+
+
+def _write_text(path: Path, text: str) -> None:
+    # A lone surrogate (an undecodable zip name) is written as its \\udcXX escape, not a crash.
+    path.write_text(text, encoding="utf-8", errors="backslashreplace")
+
+
+def _json(data: Any) -> str:
+    return json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarray | None,
+                     scene: dict | None, grade: Grade | None, *,
+                     with_reference: bool | None = None, pass_flip: float | None = None) -> list[Path]:
+    """Write one submission's files into directory (created): image.png (display), image.exr
+    (linear), scene.json (the scene as rendered), flip.png (with a grade) and results.json
+    (always). Only what exists: an invalid submission gets results.json alone.
+    with_reference defaults to "a grade is given". Returns the paths written."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    written = []
+    if image is not None:
+        for name in ("image.png", "image.exr"):
+            write_image(directory / name, image)
+            written.append(directory / name)
+    if scene is not None:
+        _write_text(directory / "scene.json", _json(scene))
+        written.append(directory / "scene.json")
+    if grade is not None:
+        from PIL import Image  # the error map is display-referred already: no sRGB transfer
+        Image.fromarray(np.ascontiguousarray(grade.flip_map, dtype=np.uint8), "RGB").save(
+            directory / "flip.png")
+        written.append(directory / "flip.png")
+    results = results_json(row, with_reference=grade is not None if with_reference is None
+                           else with_reference, pass_flip=pass_flip)
+    _write_text(directory / "results.json", _json(results))
+    written.append(directory / "results.json")
+    return written
+
+
+# --- The batch's report --------------------------------------------------------------------------
+
+def counts(rows: Iterable[SubmissionRow]) -> dict[str, int]:
+    result = dict.fromkeys(STATUSES, 0)
+    for row in rows:
+        result[row.status] += 1
+    return result
+
+
+def guard_cell(text: str) -> str:
+    """A CSV text cell a spreadsheet shows as text, never runs: a leading = + - @ tab CR (or ')
+    gets an apostrophe in front (unguard_cell takes it off)."""
+    return "'" + text if text.startswith(_FORMULA_STARTS) else text
+
+
+def unguard_cell(text: str) -> str:
+    return text[1:] if text.startswith("'") else text
+
+
+def csv_record(row: SubmissionRow) -> list[str]:
+    data = row.model_dump()
+    record = []
+    for column in CSV_COLUMNS:
+        value = data[column]
+        if isinstance(value, list):
+            value = CSV_LIST_SEPARATOR.join(value)
+        text = "" if value is None else str(value)
+        record.append(guard_cell(text) if column in _TEXT_COLUMNS else text)
+    return record
+
+
+def write_csv(path: str | Path, rows: Iterable[SubmissionRow]) -> None:
+    """report.csv: UTF-8 with a byte-order mark (so that Excel reads Unicode ids right),
+    RFC 4180 quoting, one line per submission."""
+    with open(path, "w", encoding="utf-8-sig", errors="backslashreplace", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows(csv_record(row) for row in rows)
+
+
+def read_csv(path: str | Path) -> list[dict[str, str]]:
+    """report.csv back as dicts of text, the formula guard taken off (for scripts and tests)."""
+    with open(path, encoding="utf-8-sig", newline="") as f:
+        return [{k: unguard_cell(v) if k in _TEXT_COLUMNS else v for k, v in record.items()}
+                for record in csv.DictReader(f)]
+
+
+def report_data(rows: list[SubmissionRow], *, title: str, options: dict) -> dict:
+    """report.json's content: the title, the batch's options, the counts per status and the rows
+    (the same fields as report.csv, lists as lists)."""
+    return {"title": title, "options": options, "counts": counts(rows), "columns": list(CSV_COLUMNS),
+            "submissions": [row.model_dump() for row in rows]}
+
+
+def write_report(out_dir: str | Path, rows: list[SubmissionRow],
+                 thumbnails: dict[str, np.ndarray | None], *, title: str, options: dict) -> list[Path]:
+    """Write report.csv, report.json, contact_sheet.png and index.html into out_dir.
+
+    thumbnails maps a student id to its image (H x W x 3: linear float, or uint8 display) or
+    None; a row without one gets a labelled placeholder. Returns the paths written."""
+    from service.contact_sheet import contact_sheet
+    from service.report_html import report_html
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / name for name in ("report.csv", "report.json", "contact_sheet.png",
+                                         "index.html")]
+    write_csv(paths[0], rows)
+    _write_text(paths[1], _json(report_data(rows, title=title, options=options)))
+    contact_sheet(rows, thumbnails, title=title).save(paths[2])
+    _write_text(paths[3], report_html(rows, thumbnails, title=title, options=options))
+    return paths
