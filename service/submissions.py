@@ -60,6 +60,12 @@ def _ignored(name: str) -> bool:
     return name.startswith(".") or name in IGNORED_TOP_LEVEL
 
 
+def _student_of(parts: tuple[str, ...]) -> str:
+    """The student id a path belongs to: its first component, less .json for a file of its own."""
+    top = parts[0]
+    return top[:-5] if len(parts) == 1 and top.lower().endswith(".json") else top
+
+
 def unsafe_name(parts: tuple[str, ...]) -> str | None:
     """Why a relative path may not be written, or None if it is safe."""
     for p in parts:
@@ -144,14 +150,13 @@ def _unpack_zip(path: Path, staging: Path, settings: Settings) -> dict[str, list
         budget = [settings.batch_max_total_bytes]
         for info in infos:
             parts, problem = _entry_parts(info)
-            if not parts or _ignored(parts[0]):
-                continue
-            if any(p.startswith(".") for p in parts[1:]) and not problem:
-                continue  # dot-files inside a submission (.DS_Store, .git) are not part of it
+            if not parts or (not problem and any(p.startswith(".") for p in parts)) or \
+                    parts[0] in IGNORED_TOP_LEVEL:
+                continue  # dot-files (.DS_Store, .git) and __MACOSX/ are nobody's submission
             # A name that is unsafe from its first component on belongs to no student: its
             # whole name becomes the row, so the staff see exactly what was sent.
             absolute = problem == "absolute path refused" or unsafe_name(parts[:1]) is not None
-            top = info.filename if absolute else parts[0]
+            top = info.filename if absolute else _student_of(parts)
             if problem:
                 errors.setdefault(top, []).append(f"{info.filename}: {problem}")
                 continue
@@ -185,7 +190,7 @@ def _copy_folder(src: Path, staging: Path, settings: Settings) -> dict[str, list
         for name in [*dirs, *files]:
             p = Path(root) / name
             relp = p.relative_to(src)
-            top = relp.parts[0]
+            top = _student_of(relp.parts)
             if len(relp.parts) == 1 and _ignored(name):
                 continue
             if len(relp.parts) > 1 and name.startswith("."):
@@ -317,7 +322,7 @@ def _split(root: Path, errors: dict[str, list[str]]) -> list[Submission]:
                               "or a folder <student>/)")
     for top, lines in errors.items():
         sub = subs.setdefault(top, Submission(top))
-        sub.errors.extend(lines)
+        sub.errors[:0] = lines  # the cause first: what was refused while copying
     for sub in subs.values():
         problem = student_id_problem(sub.student)
         if problem:
