@@ -1,0 +1,240 @@
+"""Batches end to end: `paintfarm batch` as staff run it, /batches over real HTTP, reruns that
+reproduce every bit, a service killed mid-batch, and hostile uploads answered per submission."""
+import csv
+import io
+import json
+import re
+import shutil
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from service.report import read_csv
+from tests.service.conftest import ROOT, room
+from tests.service.test_submissions import COURSE, GOOD, make_zip
+from tracer import read_image
+
+#: A small budget so the example course renders in seconds.
+BUDGET = ["--spp", "8", "--size", "48x48", "--workers", "2", "--quiet"]
+VALID = {"ada", "bjørn", "chen", "jo"}
+
+
+def paintfarm(*args, check=True, env=None):
+    return subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, check=check,
+                          capture_output=True, text=True, timeout=300, env=env)
+
+
+def statuses(report: list[dict]) -> dict[str, str]:
+    return {r["student"]: r["status"] for r in report}
+
+
+def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
+    out = tmp_path / "out"
+    run = paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3")
+    assert run.returncode == 0
+    last = run.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(rf"batch: 10 submissions: 4 done, 6 invalid, 0 failed, 0 canceled in "
+                        rf"[0-9.]+ s; report in {re.escape(str(out))}", last), last
+    report = read_csv(out / "report.csv")
+    assert len(report) == 10
+    st = statuses(report)
+    assert {k for k, v in st.items() if v == "done"} == VALID
+    assert all(v == "invalid" for k, v in st.items() if k not in VALID)
+    chen = next(r for r in report if r["student"] == "chen")
+    assert (chen["width"], chen["height"], chen["spp"]) == ("48", "36", "8")
+    assert "size capped from 1024x768 to 48x36" in chen["notes"]
+    for student in VALID:
+        d = out / student
+        img = read_image(d / "image.exr")
+        assert img.shape[2] == 3 and np.isfinite(img).all() and img.mean() > 0
+        assert (d / "image.png").read_bytes()[:4] == b"\x89PNG"
+        scene = json.loads((d / "scene.json").read_text())
+        assert scene["render"]["spp"] == 8 and scene["camera"]["fov"] == 90  # defaults filled in
+        res = json.loads((d / "results.json").read_text())
+        assert res["score"] == 2 and [t["name"] for t in res["tests"]] == [
+            "scene is valid", "renders without invalid samples"]
+    eve = json.loads((out / "eve" / "results.json").read_text())
+    assert eve["score"] == 0 and eve["gradable"] is False
+    assert "scene.objects[0].radius: must be > 0.0" in eve["tests"][0]["output"]
+    assert json.loads((out / "report.json").read_text())["counts"]["invalid"] == 6
+    assert (out / "contact_sheet.png").read_bytes()[:4] == b"\x89PNG"
+    html = (out / "index.html").read_text()
+    assert "bjørn" in html and "scene: the scene file is empty" in html
+
+    # A rerun of the batch, and of one submission alone, give the same bits (regrades).
+    again = tmp_path / "again"
+    paintfarm("batch", str(COURSE), "-o", str(again), *BUDGET, "--seed", "3")
+    one = tmp_path / "one"
+    (one / "in").mkdir(parents=True)
+    shutil.copy(COURSE / "jo.json", one / "in" / "jo.json")
+    paintfarm("batch", str(one / "in"), "-o", str(one / "out"), *BUDGET, "--seed", "3")
+    for student in VALID:
+        assert np.array_equal(read_image(out / student / "image.exr"),
+                              read_image(again / student / "image.exr")), student
+    assert np.array_equal(read_image(out / "jo" / "image.exr"),
+                          read_image(one / "out" / "jo" / "image.exr"))
+    other_seed = tmp_path / "seed4"
+    paintfarm("batch", str(one / "in"), "-o", str(other_seed), *BUDGET, "--seed", "4")
+    assert not np.array_equal(read_image(out / "jo" / "image.exr"),
+                              read_image(other_seed / "jo" / "image.exr"))
+
+
+def test_cli_grades_against_a_reference_scene(tmp_path):
+    out = tmp_path / "out"
+    sub = tmp_path / "in"
+    sub.mkdir()
+    shutil.copy(COURSE / "ada.json", sub / "ada.json")
+    shutil.copy(COURSE / "jo.json", sub / "jo.json")
+    env = {**__import__("os").environ, "PAINTFARM_BATCH_REFERENCE_SPP": "64"}
+    paintfarm("batch", str(sub), "-o", str(out), *BUDGET, "--reference-scene",
+              str(COURSE / "ada.json"), "--pass-flip", "0.5", env=env)
+    report = {r["student"]: r for r in read_csv(out / "report.csv")}
+    ada, jo = report["ada"], report["jo"]
+    for row in (ada, jo):
+        assert float(row["flip"]) >= 0 and float(row["psnr"]) > 0 and float(row["relmse_ref"]) >= 0
+    # ada is the reference scene at fewer samples; jo swapped the mirror and the glass sphere.
+    assert float(ada["flip"]) < float(jo["flip"])
+    assert float(ada["relmse_ref"]) < float(jo["relmse_ref"])
+    res = json.loads((out / "ada" / "results.json").read_text())
+    assert [t["name"] for t in res["tests"]][-1] == "matches the reference"
+    assert res["tests"][-1]["status"] == "passed" and res["score"] == 3
+    assert (out / "ada" / "flip.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_exits_2_when_the_batch_cannot_run(tmp_path):
+    missing = paintfarm("batch", str(tmp_path / "nothing"), "-o", str(tmp_path / "o"), check=False)
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    bad = paintfarm("batch", str(COURSE), "-o", str(tmp_path / "o"), "--spp", "0", check=False)
+    assert bad.returncode == 2 and "--spp" in bad.stderr
+    (tmp_path / "x.zip").write_bytes(b"not a zip")
+    junk = paintfarm("batch", str(tmp_path / "x.zip"), "-o", str(tmp_path / "o"), check=False)
+    assert junk.returncode == 2 and "neither a folder nor a .zip" in junk.stderr
+
+
+def zip_course(path: Path, extra: dict | None = None) -> Path:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for p in sorted(COURSE.rglob("*")):
+            if p.is_file():
+                zf.write(p, "course/" + p.relative_to(COURSE).as_posix())  # a wrapping folder
+        for name, data in (extra or {}).items():
+            zf.writestr(name, data)
+    return path
+
+
+def wait_batch(c, batch_id, timeout=180.0, check=None) -> dict:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        b = c.get(f"/batches/{batch_id}").json()
+        if (check and check(b)) or (not check and b["status"] in ("done", "canceled")):
+            return b
+        time.sleep(0.1)
+    raise AssertionError(f"batch {batch_id} still {b['status']}: {b['counts']}")
+
+
+def test_service_batch_upload_with_hostile_entries_report_and_results(server, tmp_path):
+    z = zip_course(tmp_path / "course.zip", {
+        "course/../../slip.json": GOOD, "course/bomb/scene.json": GOOD,
+        "course/bomb/mesh.obj": b"\0" * (32 << 20)})
+    with server.client() as c:
+        r = c.post("/batches", data={"spp": "8", "size": "48x48", "seed": "3"},
+                   files={"file": ("course.zip", z.read_bytes(), "application/zip")})
+        assert r.status_code == 202, r.text
+        assert r.headers["location"] == f"/batches/{r.json()['id']}"
+        b = wait_batch(c, r.json()["id"])
+        rows = {s["student"]: s for s in b["submissions"]}
+        assert b["status"] == "done" and b["progress"] == 1.0
+        assert b["counts"]["done"] == 4 and b["counts"]["invalid"] == len(rows) - 4
+        assert "refused as a zip bomb" in rows["bomb"]["errors"][0]
+        assert any("path escapes" in e for s in rows.values() for e in s["errors"])
+        for s in rows.values():
+            if s["status"] == "done":
+                job = c.get(f"/jobs/{s['job_id']}").json()
+                assert job["status"] == "done" and job["progress"]["spp_done"] == 8
+
+        report = c.get(f"/batches/{b['id']}/report.csv")
+        assert report.status_code == 200 and report.headers["content-type"].startswith("text/csv")
+        table = list(csv.DictReader(io.StringIO(report.content.decode("utf-8-sig"))))
+        assert {t["student"] for t in table} == set(rows)
+        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 4
+        sheet = c.get(f"/batches/{b['id']}/contact_sheet.png")
+        assert sheet.headers["content-type"] == "image/png" and sheet.content[:4] == b"\x89PNG"
+        results = zipfile.ZipFile(io.BytesIO(c.get(f"/batches/{b['id']}/results.zip").content))
+        names = set(results.namelist())
+        assert {"report.csv", "report.json", "contact_sheet.png", "index.html"} <= names
+        assert all(f"{s}/image.exr" in names for s in VALID) and "eve/results.json" in names
+        assert any(x["id"] == b["id"] for x in c.get("/batches").json())
+
+        # The same batch as the CLI renders it: bit for bit (the seed is the batch's and the id's).
+        cli = tmp_path / "cli"
+        paintfarm("batch", str(COURSE), "-o", str(cli), *BUDGET, "--seed", "3")
+        exr = tmp_path / "ada.exr"
+        exr.write_bytes(results.read("ada/image.exr"))
+        assert np.array_equal(read_image(exr), read_image(cli / "ada" / "image.exr"))
+
+        # Rerun one submission: a new job, the same image.
+        again = c.post(f"/batches/{b['id']}/submissions/ada/rerun")
+        assert again.status_code == 200
+        b2 = wait_batch(c, b["id"])
+        ada2 = next(s for s in b2["submissions"] if s["student"] == "ada")
+        assert ada2["job_id"] != rows["ada"]["job_id"] and ada2["status"] == "done"
+        first = c.get(f"/jobs/{rows['ada']['job_id']}/image.exr").content
+        assert c.get(f"/jobs/{ada2['job_id']}/image.exr").content == first
+        assert c.post(f"/batches/{b['id']}/submissions/nobody/rerun").status_code == 404
+        assert c.get("/batches/nope").status_code == 404
+
+
+def test_service_batch_json_bad_options_and_cancel(server):
+    with server.client() as c:
+        bad = c.post("/batches", json={"submissions": [{"student": "a", "scene": room()}],
+                                       "spp": 0, "size": "big", "colour": 1})
+        assert bad.status_code == 422
+        fields = {d["field"] for d in bad.json()["detail"]}
+        assert {"spp", "size", "colour"} <= fields
+        empty = c.post("/batches", json={"submissions": []})
+        assert empty.status_code == 422 and empty.json()["detail"][0]["field"] == "submissions"
+        no_file = c.post("/batches", data={"spp": "4"}, files={"other": ("x", b"x")})
+        assert no_file.status_code == 422
+        subs = [{"student": f"s{i}", "scene": room(64, 64, spp=2000)} for i in range(3)]
+        subs.append({"student": "../../etc", "scene": room()})
+        subs.append({"student": "bad", "scene": {"objects": [{"type": "cube"}]}})
+        r = c.post("/batches", json={"submissions": subs, "name": "long one"})
+        assert r.status_code == 202, r.text
+        b = r.json()
+        rows = {s["student"]: s for s in b["submissions"]}
+        assert rows["bad"]["status"] == "invalid" and rows["bad"]["errors"][0].startswith("scene.objects[0]")
+        assert rows["../../etc"]["status"] == "queued"  # any Unicode id is an id; its folder is escaped
+        wait_batch(c, b["id"], check=lambda x: x["counts"]["running"] >= 1)
+        assert c.post(f"/batches/{b['id']}/cancel").status_code == 200
+        done = wait_batch(c, b["id"])
+        assert done["status"] == "canceled"
+        assert done["counts"]["canceled"] >= 1 and done["counts"]["done"] + done["counts"]["canceled"] == 4
+        assert c.post(f"/batches/{b['id']}/cancel").status_code == 409
+
+
+def test_killed_service_finishes_the_batch_with_every_submission_once(make_server, tmp_path):
+    server = make_server()
+    subs = [{"student": f"student{i}", "scene": room(48, 48, spp=64 * (1 + i % 3))} for i in range(6)]
+    with server.client() as c:
+        b = c.post("/batches", json={"submissions": subs, "tile_size": 16}).json()
+        wait_batch(c, b["id"], check=lambda x: x["counts"]["done"] >= 1 and x["counts"]["done"] < 6)
+    server.kill9()
+    server.start()
+    with server.client() as c:
+        done = wait_batch(c, b["id"])
+        assert done["status"] == "done" and done["counts"]["done"] == 6
+        table = read_csv_text(c.get(f"/batches/{b['id']}/report.csv").content)
+        assert sorted(t["student"] for t in table) == sorted(s["student"] for s in subs)
+        jobs = c.get("/jobs").json()
+        # One job per submission: none was rendered a second time from scratch.
+        assert len([j for j in jobs if j["id"].startswith(b["id"])]) == 6
+        assert {s["job_id"] for s in done["submissions"]} == {s["job_id"] for s in b["submissions"]}
+        for s in done["submissions"]:
+            assert c.get(f"/jobs/{s['job_id']}").json()["progress"]["spp_done"] == s["spp"]
+
+
+def read_csv_text(content: bytes) -> list[dict]:
+    return list(csv.DictReader(io.StringIO(content.decode("utf-8-sig"))))
