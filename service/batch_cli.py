@@ -26,7 +26,7 @@ def _options(args):
     from .errors import validation_lines
     fields = {"spp": args.spp, "time_limit_s": args.time_limit_s, "target_error": args.target_error,
               "seed": args.seed, "priority": args.priority, "pass_flip": args.pass_flip,
-              "name": args.name, "tile_size": args.tile_size,
+              "name": args.name or Path(args.submissions).stem, "tile_size": args.tile_size,
               "size": f"{args.size[0]}x{args.size[1]}" if args.size else None}
     try:
         return BatchOptions(**{k: v for k, v in fields.items() if v is not None})
@@ -173,7 +173,25 @@ def _remote(args, options, source: Path, out: Path) -> None:
     print(_summary(batch["counts"], time.perf_counter() - t0, out))
 
 
+def cmd_compare(args) -> None:
+    """relMSE, FLIP and PSNR of one image against another: how a batch grades, for one pair."""
+    from . import grading
+    try:
+        reference = grading.load_reference(args.reference)
+        image = grading.load_reference(args.image)
+    except grading.ReferenceImageError as err:
+        _fail([str(err)])
+    g = grading.grade(image, reference)
+    print(f"relmse {g.relmse:.6g}  flip {g.flip:.6g}  psnr {g.psnr:.2f} dB" +
+          (f"  ({g.note})" if g.note else ""))
+
+
 def add_parser(sub, scene_size_type) -> None:
+    c = sub.add_parser("compare", help="grade one image against a reference (relMSE, FLIP, PSNR)")
+    c.add_argument("image", help="IMAGE.exr")
+    c.add_argument("reference", help="REF.exr")
+    c.set_defaults(func=cmd_compare)
+
     b = sub.add_parser("batch", help="render a course's submissions (a folder or .zip) with a report")
     b.add_argument("submissions", help="a folder or .zip: <student>.json files or <student>/ folders")
     b.add_argument("-o", "--output", required=True, help="output folder (replaced)")

@@ -557,8 +557,8 @@ class BatchManager:
             return True, None
         if job.status not in FINISHED:
             return False, None
-        self._references[batch.id] = self.jobs.film_image(ref.job_id) \
-            if job.status == JobStatus.done else None
+        image = self.jobs.film_image(ref.job_id) if job.status == JobStatus.done else None
+        self._references[batch.id] = None if image is None else grading.check_reference(image)
         return True, self._references[batch.id]
 
     def _update(self, batch: Batch) -> None:

@@ -103,6 +103,8 @@ def test_cli_grades_against_a_reference_scene(tmp_path):
     assert [t["name"] for t in res["tests"]][-1] == "matches the reference"
     assert res["tests"][-1]["status"] == "passed" and res["score"] == 3
     assert (out / "ada" / "flip.png").read_bytes()[:4] == b"\x89PNG"
+    same = paintfarm("compare", str(out / "ada" / "image.exr"), str(out / "ada" / "image.exr"))
+    assert same.stdout.startswith("relmse 0  flip 0  psnr")
 
 
 def test_cli_exits_2_when_the_batch_cannot_run(tmp_path):
