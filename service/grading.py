@@ -76,17 +76,21 @@ def grade(image: np.ndarray, reference: np.ndarray) -> Grade:
     An image of another size is resized to the reference's (OIIO's filtered resize), and the
     note says so: a --size cap may have rendered a student's scene smaller than the reference."""
     reference = check_reference(reference)
-    image = _sanitise(image)
-    note = None
+    image, non_finite = _sanitise(image)
+    notes = []
+    if non_finite:
+        notes.append(f"{non_finite} NaN or infinite pixels counted as black")
     (rh, rw), (ih, iw) = reference.shape[:2], image.shape[:2]
     if (ih, iw) != (rh, rw):
         image = resize(image, rw, rh)
         note = f"image resized from {iw}x{ih} to the reference's {rw}x{rh} to compare"
         if abs(iw * rh - ih * rw) > max(iw, ih, rw, rh):  # aspect differs by more than a pixel
             note += " (aspect ratios differ: the comparison is of a stretched image)"
+        notes.append(note)
     flip_value, flip_map = _flip(reference, image)
     return Grade(relmse=relmse(image, reference), flip=flip_value,
-                 psnr=psnr(to_display(image), to_display(reference)), flip_map=flip_map, note=note)
+                 psnr=psnr(to_display(image), to_display(reference)), flip_map=flip_map,
+                 note="; ".join(notes) or None)
 
 
 def resize(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -106,14 +110,17 @@ def psnr(display: np.ndarray, display_reference: np.ndarray) -> float:
     return float(10.0 * math.log10(255.0 ** 2 / err))
 
 
-def _sanitise(image: np.ndarray) -> np.ndarray:
-    """An H x W x 3 float32 image that FLIP and relMSE can take: NaN -> 0, +inf -> the largest
-    float32, negatives (a filter's ringing) -> 0. Rendered images are finite already."""
+def _sanitise(image: np.ndarray) -> tuple[np.ndarray, int]:
+    """An H x W x 3 float32 image that FLIP and relMSE can take, and how many pixels had to be
+    mended: NaN and infinite pixels become black (as the film drops such samples), negatives 0.
+    Rendered images are finite already; this is for images from elsewhere."""
     image = np.asarray(image, dtype=np.float32)
     if image.ndim != 3 or image.shape[2] < 3:
         raise ValueError(f"image: must be H x W x 3 (got shape {image.shape})")
-    image = np.nan_to_num(image[:, :, :3], nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
-    return np.ascontiguousarray(np.maximum(image, 0.0))
+    image = image[:, :, :3]
+    bad = ~np.all(np.isfinite(image), axis=2)
+    image = np.where(bad[:, :, None], np.float32(0.0), np.maximum(image, np.float32(0.0)))
+    return np.ascontiguousarray(image, dtype=np.float32), int(bad.sum())
 
 
 def _peak_luminance(image: np.ndarray) -> float:
