@@ -64,11 +64,12 @@ PSNR_IDENTICAL_DB = 200.0
 #: image instead (FLIP clamps the median at float32 epsilon, 1.19e-7; this keeps a margin).
 FLIP_BLACK_LUMINANCE = 2.4e-7
 #: Contact sheet: each cell is a THUMB_PX square thumbnail (aspect kept, centred) above a
-#: label strip of two text lines (student id; status badge), SHEET_COLUMNS cells per row.
+#: label strip of three text lines (student id; status badge and score; FLIP, an early stop or
+#: invalid samples), SHEET_COLUMNS cells per row.
 THUMB_PX = 128
 SHEET_COLUMNS = 6
 SHEET_PADDING_PX = 8
-SHEET_LABEL_PX = 36
+SHEET_LABEL_PX = 54
 SHEET_FONT_PX = 12
 SHEET_TITLE_PX = 28
 #: Fonts tried in order for labels (DejaVu draws Latin, Greek, Cyrillic, Arabic, Hebrew; .ci/run

@@ -26,6 +26,7 @@ THUMB_BACKGROUND = (24, 24, 24)       # behind a thumbnail of another aspect rat
 PLACEHOLDER = (222, 222, 222)
 PLACEHOLDER_INK = (150, 150, 150)
 INK = (20, 20, 20)
+FACT_INK = (90, 90, 90)
 BADGE_INK = (255, 255, 255)
 
 
@@ -159,20 +160,29 @@ def placeholder(row: "SubmissionRow") -> Image.Image:
 
 
 def _badge(draw: ImageDraw.ImageDraw, xy: tuple[int, int], row: "SubmissionRow") -> None:
+    """The status badge and the score beside it."""
     face = font()
-    text = row.status
     x, y = xy
-    w = int(draw.textlength(text, font=face)) + 8
+    w = int(draw.textlength(row.status, font=face)) + 8
     draw.rounded_rectangle((x, y, x + w, y + SHEET_FONT_PX + 3), radius=3,
                            fill=STATUS_COLOURS.get(row.status, INK))
-    draw.text((x + 4, y + 1), text, font=face, fill=BADGE_INK)
-    extra = []
-    if row.stop_reason and row.stop_reason not in ("spp", row.status):
-        extra.append(row.stop_reason)
+    draw.text((x + 4, y + 1), row.status, font=face, fill=BADGE_INK)
     if row.score is not None:
-        extra.append(f"score {row.score:g}")
-    if extra:
-        draw_label(draw, (x + w + 4, y + 1), " · ".join(extra), THUMB_PX - w - 4)
+        draw_label(draw, (x + w + 4, y + 1), f"score {row.score:g}", THUMB_PX - w - 4)
+
+
+def _facts(row: "SubmissionRow") -> str:
+    """The third label line: what a grader looks at next (FLIP, an early stop, bad samples)."""
+    facts = []
+    if row.flip is not None:
+        facts.append(f"FLIP {row.flip:.3f}")
+    if row.stop_reason and row.stop_reason not in ("spp", "failed", "canceled"):
+        facts.append(row.stop_reason)
+    if row.invalid_samples:
+        facts.append(f"{row.invalid_samples} invalid samples")
+    if row.status == "invalid":
+        facts.append(f"{len(row.errors)} error{'s' if len(row.errors) != 1 else ''}")
+    return " · ".join(facts)
 
 
 def contact_sheet(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | None], *,
@@ -181,9 +191,13 @@ def contact_sheet(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray 
     columns, _, width, height = layout(len(rows))
     sheet = Image.new("RGB", (width, height), BACKGROUND)
     draw = ImageDraw.Draw(sheet)
-    draw_label(draw, (SHEET_PADDING_PX, (SHEET_TITLE_PX - SHEET_FONT_PX) // 2 + 2),
-               f"{title} · {len(rows)} submissions", width - 2 * SHEET_PADDING_PX,
-               face=font(SHEET_FONT_PX + 2))
+    tally = {}
+    for row in rows:
+        tally[row.status] = tally.get(row.status, 0) + 1
+    heading = f"{title} · {len(rows)} submissions: " + ", ".join(
+        f"{n} {status}" for status, n in sorted(tally.items(), key=lambda kv: -kv[1]))
+    draw_label(draw, (SHEET_PADDING_PX, (SHEET_TITLE_PX - SHEET_FONT_PX) // 2 + 2), heading,
+               width - 2 * SHEET_PADDING_PX, face=font(SHEET_FONT_PX + 2))
     for index, row in enumerate(rows):
         x, y = cell_origin(index, columns)
         image = thumbnails.get(row.student)
@@ -192,6 +206,8 @@ def contact_sheet(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray 
         except Exception:  # an image that will not convert still gets its labelled cell
             cell = placeholder(row)
         sheet.paste(cell, (x, y))
+        line = SHEET_FONT_PX + 4
         draw_label(draw, (x, y + THUMB_PX + 3), row.student, THUMB_PX)
-        _badge(draw, (x, y + THUMB_PX + 4 + SHEET_FONT_PX + 3), row)
+        _badge(draw, (x, y + THUMB_PX + 3 + line), row)
+        draw_label(draw, (x, y + THUMB_PX + 5 + 2 * line), _facts(row), THUMB_PX, fill=FACT_INK)
     return sheet

@@ -27,20 +27,21 @@ body { font-family: system-ui, sans-serif; margin: 1.5em; color: #141414; backgr
 h1 { font-size: 1.4em; margin-bottom: 0.2em; }
 .counts span { margin-right: 1em; }
 table { border-collapse: collapse; font-size: 0.9em; }
-th, td { border-bottom: 1px solid #ddd; padding: 4px 8px; vertical-align: top; text-align: left; }
+th, td { border-bottom: 1px solid #ddd; padding: 4px 6px; vertical-align: top; text-align: left; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 th button { font: inherit; font-weight: bold; border: 0; background: none; cursor: pointer; padding: 0; }
 th[aria-sort="ascending"] button::after { content: " \\25B2"; }
 th[aria-sort="descending"] button::after { content: " \\25BC"; }
 img.thumb { width: 96px; height: 96px; image-rendering: auto; display: block; }
-.student { font-weight: bold; overflow-wrap: anywhere; max-width: 18em; }
+.student { font-weight: bold; overflow-wrap: anywhere; }
+.stop { font-size: 0.85em; color: #444; margin-top: 0.3em; }
 .links a { margin-right: 0.5em; font-size: 0.85em; }
 .badge { color: #fff; border-radius: 3px; padding: 1px 6px; white-space: nowrap; }
 .status-done { background: #2e8b57; } .status-invalid { background: #d67800; }
 .status-failed { background: #c81e2d; } .status-canceled { background: #6e6e6e; }
 .status-queued, .status-running { background: #466ebe; }
-td.details { min-width: 22em; }
-ul { margin: 0; padding-left: 1.2em; overflow-wrap: anywhere; max-width: 40em; }
+td.details { min-width: 16em; max-width: 30em; }
+ul { margin: 0.2em 0 0; padding-left: 1.2em; overflow-wrap: anywhere; }
 ul.errors { color: #a01020; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
 table.options td:first-child { font-family: monospace; }
 """
@@ -82,11 +83,10 @@ CONTENT_SECURITY_POLICY = (f"default-src 'none'; img-src data:; style-src {_csp_
 
 # (header, row field or None for a computed cell, numeric)
 _COLUMNS = (("image", None, False), ("student", "student", False), ("status", "status", False),
-            ("stop", "stop_reason", False), ("size", None, True), ("spp", "spp", True),
-            ("seconds", "seconds", True), ("samples/s", "samples_per_s", True),
-            ("invalid samples", "invalid_samples", True), ("relMSE (estimate)", "relmse_estimate", True),
-            ("relMSE (reference)", "relmse_ref", True), ("FLIP", "flip", True),
-            ("PSNR dB", "psnr", True), ("score", "score", True), ("errors, warnings, notes", None, False))
+            ("size", None, True), ("spp", "spp", True), ("seconds", "seconds", True),
+            ("samples/s", "samples_per_s", True), ("invalid samples", "invalid_samples", True),
+            ("relMSE est.", "relmse_estimate", True), ("relMSE ref.", "relmse_ref", True),
+            ("FLIP", "flip", True), ("PSNR dB", "psnr", True), ("score", "score", True))
 
 
 def e(value) -> str:
@@ -115,9 +115,14 @@ def _list(kind: str, items: list[str]) -> str:
     return f'<ul class="{kind}">' + "".join(f"<li>{e(item)}</li>" for item in items) + "</ul>"
 
 
-def _links(row: "SubmissionRow") -> str:
+def _folder(row: "SubmissionRow") -> str:
+    """The student's folder as a relative URL (report.student_dirname, percent-encoded)."""
     from service.report import student_dirname
-    folder = quote(student_dirname(row.student), safe="")
+    return quote(student_dirname(row.student), safe="")
+
+
+def _links(row: "SubmissionRow") -> str:
+    folder = _folder(row)
     names = (["image.png", "image.exr", "scene.json"] if row.status == "done" else []) + \
         (["flip.png"] if row.flip is not None else []) + ["results.json"]
     return '<div class="links">' + "".join(
@@ -132,22 +137,27 @@ def _row(row: "SubmissionRow", image: np.ndarray | None) -> str:
     cells = []
     for header, field, numeric in _COLUMNS:
         if header == "image":
-            cells.append(f'<td data-sort=""><img class="thumb" alt="{e(row.status)}: '
-                         f'{e(row.student)}" src="{_png_uri(picture)}"></td>')
+            img = (f'<img class="thumb" alt="{e(row.status)}: {e(row.student)}" '
+                   f'src="{_png_uri(picture)}">')
+            if row.status == "done":   # the thumbnail opens the full image
+                img = f'<a href="{e(_folder(row))}/image.png">{img}</a>'
+            cells.append(f'<td data-sort="">{img}</td>')
         elif header == "student":
-            cells.append(f'<td data-sort="{e(row.student)}"><div class="student">{e(row.student)}'
-                         f'</div>{_links(row)}</td>')
+            # The student's errors, warnings and notes go under the name: read with it, and the
+            # table stays narrow enough for a laptop's screen.
+            details = (_list("errors", row.errors) + _list("warnings", row.warnings)
+                       + _list("notes", row.notes))
+            cells.append(f'<td class="details" data-sort="{e(row.student)}"><div class="student">'
+                         f'{e(row.student)}</div>{_links(row)}{details}</td>')
         elif header == "status":
+            stop = (f'<div class="stop">{e(row.stop_reason)}</div>'
+                    if row.stop_reason and row.stop_reason != row.status else "")
             cells.append(f'<td data-sort="{e(row.status)}"><span class="badge status-{e(row.status)}">'
-                         f'{e(row.status)}</span></td>')
+                         f'{e(row.status)}</span>{stop}</td>')
         elif header == "size":
             pixels = row.width * row.height if row.width and row.height else None
             text = f"{row.width}x{row.height}" if pixels else ""
             cells.append(f'<td class="num" data-sort="{pixels or ""}">{text}</td>')
-        elif field is None:
-            details = (_list("errors", row.errors) + _list("warnings", row.warnings)
-                       + _list("notes", row.notes))
-            cells.append(f'<td class="details" data-sort="{len(row.errors)}">{details}</td>')
         else:
             value = getattr(row, field)
             if numeric:
