@@ -217,15 +217,23 @@ def _json(data: Any) -> str:
     return json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
+#: Every file write_submission may write into a student's folder.
+SUBMISSION_FILES = ("image.png", "image.exr", "scene.json", "flip.png", "results.json")
+
+
 def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarray | None,
                      scene: dict | None, grade: Grade | None, *,
                      with_reference: bool | None = None, pass_flip: float | None = None) -> list[Path]:
     """Write one submission's files into directory (created): image.png (display), image.exr
     (linear), scene.json (the scene as rendered), flip.png (with a grade) and results.json
-    (always). Only what exists: an invalid submission gets results.json alone.
-    with_reference defaults to "a grade is given". Returns the paths written."""
+    (always). Only what exists: an invalid submission gets results.json alone, and files of an
+    earlier run in directory that this one does not write are removed (a rerun that turned
+    invalid leaves no old image behind). with_reference defaults to "a grade is given".
+    Returns the paths written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    for name in SUBMISSION_FILES:
+        (directory / name).unlink(missing_ok=True)
     written = []
     if image is not None:
         for name in ("image.png", "image.exr"):

@@ -164,8 +164,12 @@ def test_write_submission_writes_every_file_of_a_graded_render(tmp_path):
 
 
 def test_write_submission_of_an_invalid_scene_writes_results_json_alone(tmp_path):
+    # Over an earlier run's files (a rerun that turned invalid): none of them is left behind.
+    write_submission(tmp_path / "m", done_row(), image(), {"objects": []}, grade(image(), image()))
+    (tmp_path / "m" / "notes.txt").write_text("the staff's own file")
     write_submission(tmp_path / "m", invalid_row(), None, None, None, with_reference=True,
                      pass_flip=0.1)
+    (tmp_path / "m" / "notes.txt").unlink()      # what it did not write, it leaves alone
     assert [p.name for p in (tmp_path / "m").iterdir()] == ["results.json"]
     results = json.loads((tmp_path / "m" / "results.json").read_text())
     assert results["gradable"] is False and len(results["tests"]) == 3
