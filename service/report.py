@@ -160,8 +160,9 @@ def summary(row: SubmissionRow) -> str:
         text = f"The scene is invalid ({len(row.errors)} errors); it was not rendered."
     elif row.status == "done":
         size = f"{row.width}x{row.height}" if row.width and row.height else "?"
-        text = (f"Rendered {size} at {row.spp} spp in {_fmt(row.seconds)} s "
-                f"(stopped by {row.stop_reason or 'spp'}).")
+        stop = {"target_error": " (stopped at the target error)",
+                "time_limit": " (stopped at the time limit)"}.get(row.stop_reason or "", "")
+        text = f"Rendered {size} at {row.spp} spp in {_fmt(row.seconds)} s{stop}."
     elif row.status == "failed":
         text = "The render failed."
     elif row.status == "canceled":

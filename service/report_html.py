@@ -121,9 +121,11 @@ def _folder(row: "SubmissionRow") -> str:
     return quote(student_dirname(row.student), safe="")
 
 
-def _links(row: "SubmissionRow") -> str:
+def _links(row: "SubmissionRow", has_image: bool) -> str:
+    """Links to the files write_submission wrote for this row."""
     folder = _folder(row)
-    names = (["image.png", "image.exr", "scene.json"] if row.status == "done" else []) + \
+    names = (["image.png", "image.exr"] if has_image else []) + \
+        (["scene.json"] if row.status != "invalid" else []) + \
         (["flip.png"] if row.flip is not None else []) + ["results.json"]
     return '<div class="links">' + "".join(
         f'<a href="{e(folder)}/{name}">{name}</a>' for name in names) + "</div>"
@@ -139,7 +141,7 @@ def _row(row: "SubmissionRow", image: np.ndarray | None) -> str:
         if header == "image":
             img = (f'<img class="thumb" alt="{e(row.status)}: {e(row.student)}" '
                    f'src="{_png_uri(picture)}">')
-            if row.status == "done":   # the thumbnail opens the full image
+            if image is not None:   # the thumbnail opens the full image
                 img = f'<a href="{e(_folder(row))}/image.png">{img}</a>'
             cells.append(f'<td data-sort="">{img}</td>')
         elif header == "student":
@@ -148,7 +150,7 @@ def _row(row: "SubmissionRow", image: np.ndarray | None) -> str:
             details = (_list("errors", row.errors) + _list("warnings", row.warnings)
                        + _list("notes", row.notes))
             cells.append(f'<td class="details" data-sort="{e(row.student)}"><div class="student">'
-                         f'{e(row.student)}</div>{_links(row)}{details}</td>')
+                         f'{e(row.student)}</div>{_links(row, image is not None)}{details}</td>')
         elif header == "status":
             stop = (f'<div class="stop">{e(row.stop_reason)}</div>'
                     if row.stop_reason and row.stop_reason != row.status else "")

@@ -3,7 +3,6 @@ and what hostile student ids and errors (formulas, markup, `..`, emoji, Arabic, 
 import csv
 import json
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pydantic
