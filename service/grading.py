@@ -38,15 +38,28 @@ class Grade:
 
 
 def load_reference(path: str | Path) -> np.ndarray:
-    """A reference image file (EXR: linear radiance) as H x W x 3 float32.
+    """A reference image file as H x W x 3 float32 linear radiance.
 
-    Grey images are spread to three channels, alpha is dropped; NaN, infinite or negative
-    pixels are refused (a reference must be a plain radiance image)."""
+    EXR (or any float file) is linear already; an 8- or 16-bit file (PNG) holds sRGB display
+    values and is decoded to linear (its highlights are clipped: prefer an EXR). Grey images
+    are spread to three channels, alpha is dropped; NaN, infinite or negative pixels are
+    refused (a reference must be a plain radiance image)."""
     try:
         pixels = read_image(path)
+        inp = oiio.ImageInput.open(str(path))
+        is_float = inp.spec().format in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+        inp.close()
     except Exception as exc:  # OIIO's errors name the file and the cause
         raise ReferenceImageError(f"reference: cannot read {path} ({exc})") from exc
+    if not is_float:
+        pixels = _srgb_to_linear(pixels)
     return check_reference(pixels)
+
+
+def _srgb_to_linear(display: np.ndarray) -> np.ndarray:
+    """The inverse of tracer.to_display's sRGB transfer (values in [0, 1])."""
+    x = np.clip(display, 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def check_reference(pixels: np.ndarray) -> np.ndarray:

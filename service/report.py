@@ -104,7 +104,7 @@ def _render_output(row: SubmissionRow) -> tuple[bool, str]:
 
 def _reference_test(row: SubmissionRow, pass_flip: float | None) -> dict:
     if row.flip is None:
-        return _test(TEST_REFERENCE, False, "not compared: the scene has no finished image",
+        return _test(TEST_REFERENCE, False, "not compared: there is no image to compare",
                      max_score=1.0 if pass_flip is not None else 0.0)
     figures = (f"FLIP {row.flip:.4f}, relMSE {_fmt(row.relmse_ref)}, PSNR {_fmt(row.psnr)} dB "
                f"against the reference")
@@ -125,9 +125,11 @@ def results_json(row: SubmissionRow, *, with_reference: bool, pass_flip: float |
     max_score 0). score is the sum. "gradable" (PrairieLearn's idea) is false when there is no
     image to grade: an invalid, failed or canceled submission."""
     valid = row.status != "invalid"
-    tests = [_test(TEST_VALID, valid,
-                   _lines("the scene is valid", (f"warning: {w}" for w in row.warnings)) if valid
-                   else _lines(f"the scene is invalid ({len(row.errors)} errors):", row.errors))]
+    if valid:
+        output = _lines("the scene is valid", (f"warning: {w}" for w in row.warnings))
+    else:
+        output = _lines(f"the scene is invalid ({_count(row.errors, 'error')}):", row.errors)
+    tests = [_test(TEST_VALID, valid, output)]
     clean, output = _render_output(row)
     tests.append(_test(TEST_CLEAN, clean, output))
     if with_reference:
@@ -157,7 +159,7 @@ def apply_grade(row: SubmissionRow, grade: Grade | None) -> SubmissionRow:
 def summary(row: SubmissionRow) -> str:
     """One paragraph about the submission, for results.json's output and the HTML page."""
     if row.status == "invalid":
-        text = f"The scene is invalid ({len(row.errors)} errors); it was not rendered."
+        text = f"The scene is invalid ({_count(row.errors, 'error')}); it was not rendered."
     elif row.status == "done":
         size = f"{row.width}x{row.height}" if row.width and row.height else "?"
         stop = {"target_error": " (stopped at the target error)",
@@ -170,6 +172,10 @@ def summary(row: SubmissionRow) -> str:
     else:
         text = f"The submission is {row.status}."
     return " ".join([text] + row.notes)
+
+
+def _count(items: list, noun: str) -> str:
+    return f"{len(items)} {noun}{'' if len(items) == 1 else 's'}"
 
 
 def _fmt(value: float | None) -> str:

@@ -115,6 +115,15 @@ def test_load_reference_reads_exr_as_linear_rgb(tmp_path):
     np.testing.assert_array_equal(loaded, ref)
 
 
+def test_a_png_reference_is_decoded_from_srgb_to_linear(tmp_path):
+    ref = gradient() * np.float32(0.9)
+    write_image(tmp_path / "ref.png", ref)       # 8-bit sRGB: to_display
+    loaded = load_reference(tmp_path / "ref.png")
+    # Back to linear within an 8-bit step, and to the very same display image.
+    np.testing.assert_allclose(loaded, ref, atol=0.005)
+    np.testing.assert_array_equal(to_display(loaded), to_display(ref))
+
+
 def test_bad_references_are_refused_with_the_rule(tmp_path):
     with pytest.raises(ReferenceImageError, match="^reference: cannot read"):
         load_reference(tmp_path / "missing.exr")
