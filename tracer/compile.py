@@ -9,8 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import constants as C
+from .bvh import build_bvh
 from .kernels import codes
-from .scene import Glass, Mirror, Plane, Scene, Sphere, _rgb
+from .meshes import degenerate
+from .scene import Glass, Mesh, Mirror, Plane, Scene, Sphere, Triangle, _rgb
 
 _MASK64 = (1 << 64) - 1
 
@@ -35,11 +38,15 @@ class Features:
     mirror: bool
     glass: bool
     emission: bool
-    nee: bool  # next-event estimation requested, and there are emissive spheres to sample
+    nee: bool  # next-event estimation requested, and there are lights (emissive spheres or triangles)
+    triangles: bool = False
+    bvh: bool = False  # spheres and triangles through a BVH rather than the linear loop
+    triangle_lights: bool = False  # lights chosen by power (emissive triangles among them)
 
     def tag(self) -> str:
-        names = ("spheres", "planes", "diffuse", "mirror", "glass", "emission", "nee")
-        return "".join(n[0] if getattr(self, n) else "_" for n in names)
+        names = {"spheres": "s", "planes": "p", "diffuse": "d", "mirror": "m", "glass": "g",
+                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l"}
+        return "".join(c if getattr(self, n) else "_" for n, c in names.items())
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,47 @@ def fixed_roulette_warning(scene: Scene, max_albedo: float) -> str | None:
             f"use mode 'throughput'.")
 
 
+def _triangles(scene: Scene, material_index) -> tuple[np.ndarray, np.ndarray, int]:
+    """(triangles (nt, 9), material (nt,), degenerate ones dropped) of every triangle object."""
+    parts, mats = [], []
+    for o in scene.objects:
+        if isinstance(o, (Triangle, Mesh)):
+            t = o.triangles()
+            parts.append(t.reshape(-1, 9))
+            mats.append(np.full(len(t), material_index(o), dtype=np.int64))
+    if not parts:
+        return np.zeros((0, 9)), np.zeros(0, dtype=np.int64), 0
+    tris, mat = np.concatenate(parts), np.concatenate(mats)
+    bad = degenerate(tris.reshape(-1, 3, 3))
+    return np.ascontiguousarray(tris[~bad]), mat[~bad], int(bad.sum())
+
+
+def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive):
+    """Light tables: object ids, choice cdf and probability (by power: mean emission x emitting
+    area, a triangle emitting from both sides), triangle areas; and each object's light index."""
+    ns = len(sphere_arr)
+    sphere_lights = np.array([i for i, m in enumerate(sphere_mat) if emissive[m]], dtype=np.int64)
+    tri_lights = np.flatnonzero(emissive[tri_mat]) if len(tri_mat) else np.zeros(0, dtype=np.int64)
+    lights = np.concatenate([sphere_lights, ns + tri_lights]).astype(np.int64)
+    sphere_light = np.full(ns, -1, dtype=np.int64)
+    sphere_light[sphere_lights] = np.arange(len(sphere_lights))
+    tri_light = np.full(len(tris), -1, dtype=np.int64)
+    tri_light[tri_lights] = len(sphere_lights) + np.arange(len(tri_lights))
+    t = tris[tri_lights].reshape(-1, 3, 3)
+    tri_area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    area = np.concatenate([np.zeros(len(sphere_lights)), tri_area])
+    power = np.concatenate([
+        emission[sphere_mat[sphere_lights]].mean(axis=1) * 4.0 * math.pi * sphere_arr[sphere_lights, 3] ** 2,
+        emission[tri_mat[tri_lights]].mean(axis=1) * 2.0 * tri_area]) if len(lights) else np.zeros(0)
+    if len(lights) and not (np.isfinite(power).all() and power.sum() > 0.0):
+        power = np.ones(len(lights))  # overflowing powers: choose uniformly, still unbiased
+    prob = power / power.sum() if len(lights) else power
+    cdf = np.cumsum(prob)
+    if len(cdf):
+        cdf[-1] = 1.0
+    return lights, sphere_light, tri_light, cdf, prob, area
+
+
 def compile_scene(scene: Scene) -> CompiledScene:
     r = scene.render
     materials: list = []
@@ -119,6 +167,7 @@ def compile_scene(scene: Scene) -> CompiledScene:
         n = _normalized(pl.normal)
         plane_arr[j] = (*n, float(np.dot(n, pl.point)))
     plane_mat = np.array([material_index(p) for p in planes], dtype=np.int64)
+    tris, tri_mat, dropped = _triangles(scene, material_index)
 
     kinds = np.array([codes.MAT_MIRROR if isinstance(m, Mirror) else
                       codes.MAT_GLASS if isinstance(m, Glass) else codes.MAT_DIFFUSE
@@ -130,16 +179,28 @@ def compile_scene(scene: Scene) -> CompiledScene:
                         else codes.FRESNEL_EXACT for m in materials], dtype=np.int64)
     emissive = np.array([bool(e.max() > 0.0) for e in emission], dtype=np.bool_)
 
-    lights = np.array([i for i, m in enumerate(sphere_mat) if emissive[m]], dtype=np.int64)
-    sphere_light = np.full(len(spheres), -1, dtype=np.int64)
-    sphere_light[lights] = np.arange(len(lights))
+    lights, sphere_light, tri_light, light_cdf, light_prob, light_area = _lights(
+        sphere_arr, sphere_mat, tris, tri_mat, emission, emissive)
+
+    # Spheres and triangles through a BVH once there are enough of them (planes stay outside).
+    bounded = len(spheres) + len(tris)
+    use_bvh = bounded >= C.BVH_MIN_OBJECTS
+    if use_bvh:
+        t3 = tris.reshape(-1, 3, 3)
+        lo = np.concatenate([sphere_arr[:, :3] - sphere_arr[:, 3:], t3.min(axis=1)])
+        hi = np.concatenate([sphere_arr[:, :3] + sphere_arr[:, 3:], t3.max(axis=1)])
+        bvh = build_bvh(lo, hi)
+    else:
+        bvh = (np.zeros((0, 6)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64))
 
     present = set(kinds.tolist())
+    triangle_lights = bool(np.any(tri_light >= 0))
     features = Features(
         spheres=bool(spheres), planes=bool(planes),
         diffuse=codes.MAT_DIFFUSE in present, mirror=codes.MAT_MIRROR in present,
         glass=codes.MAT_GLASS in present, emission=bool(emissive.any()),
-        nee=r.integrator == "nee" and len(lights) > 0 and codes.MAT_DIFFUSE in present)
+        nee=r.integrator == "nee" and len(lights) > 0 and codes.MAT_DIFFUSE in present,
+        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights)
 
     ip = np.zeros(codes.N_INT_PARAMS, dtype=np.int64)
     ip[codes.I_WIDTH], ip[codes.I_HEIGHT] = r.width, r.height
@@ -151,16 +212,19 @@ def compile_scene(scene: Scene) -> CompiledScene:
     ip[codes.I_SEED_KEY] = np.uint64(seed_key(r.seed)).view(np.int64)
 
     # Albedos a path can meet again and again: every diffuse surface; mirrors only where two or
-    # more objects are mirrors (a convex shape never reflects a ray back onto itself).
-    object_kinds = kinds[np.concatenate([sphere_mat, plane_mat])]
+    # more objects are mirrors (a convex shape never reflects a ray back onto itself; a mesh's
+    # triangles count one by one: a concave mirror mesh does).
+    object_kinds = kinds[np.concatenate([sphere_mat, plane_mat, tri_mat])]
     chained = kinds == codes.MAT_DIFFUSE
     if np.count_nonzero(object_kinds == codes.MAT_MIRROR) >= 2:
         chained |= kinds == codes.MAT_MIRROR
     scattering = albedo[chained]
     warning = fixed_roulette_warning(scene, float(scattering.max()) if scattering.size else 0.0)
+    dropped_warning = (f"dropped {dropped} degenerate triangles (zero area or NaN)" if dropped else None)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,
         fparams=_camera(scene), iparams=ip,
-        geometry=(sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights),
+        geometry=(sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
+                  tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh),
         materials=(kinds, albedo, emission, ior, fresnel, emissive),
-        warnings=tuple(w for w in (warning,) if w))
+        warnings=tuple(w for w in (warning, dropped_warning) if w))

@@ -73,6 +73,35 @@ MAX_COORDINATE = 1e100
 MAX_IOR = 1e6
 #: Camera basis vectors closer to parallel than this (|sin| of the angle) are rejected.
 MIN_CAMERA_SIN = 1e-9
+#: Most triangles a scene may have (all its triangles, meshes and mesh files together), after
+#: quads are split. Overridable by the environment variable named next to it: the error names
+#: it. 2M triangles compile to ~0.3 GB per process (bytes per triangle: README).
+MAX_TRIANGLES = 2_000_000
+MAX_TRIANGLES_ENV = "PAINTFARM_MAX_TRIANGLES"
+#: Most triangles one mesh file may hold.
+MAX_FILE_TRIANGLES = 2_000_000
+MAX_FILE_TRIANGLES_ENV = "PAINTFARM_MAX_FILE_TRIANGLES"
+#: Mesh files larger than this are refused before they are parsed (a 2M-triangle binary PLY is
+#: ~40 MB; an OBJ of that size ~150 MB).
+MAX_MESH_FILE_BYTES = 256 << 20
+MAX_MESH_FILE_BYTES_ENV = "PAINTFARM_MAX_MESH_FILE_BYTES"
+#: Mesh file formats (suffixes) read by trimesh.
+MESH_FILE_SUFFIXES = (".obj", ".ply")
+
+# --- Acceleration -------------------------------------------------------------------------------
+#: Scenes with at least this many bounded objects (spheres + triangles) trace through a BVH;
+#: below it the linear loop over every object is faster (measured: README, bench/scaling.py).
+BVH_MIN_OBJECTS = 16
+#: Binned SAH: candidate splits per node (pbrt-v4's 12 buckets) and the largest leaf.
+BVH_BUCKETS = 12
+BVH_MAX_LEAF = 4
+#: Traversal stack depth. Binned SAH trees over <= MAX_TRIANGLES primitives stay far below it;
+#: the builder refuses deeper trees (it splits degenerate clusters by count, which halves them).
+BVH_STACK = 128
+#: Slab test: the far distance of each box is enlarged by 1 + 2 gamma(3), gamma(n) = n u / (1 - n u)
+#: with u = 2^-53, which bounds the rounding error of the slab computation (pbrt-v4, 6.8.2), so
+#: a ray that meets a primitive is never culled by its box.
+BVH_SLAB_GROWTH = 1.0 + 2.0 * (3 * 2.0 ** -53) / (1.0 - 3 * 2.0 ** -53)
 
 # --- Display --------------------------------------------------------------------------------------
 #: Default tile edge in pixels.

@@ -11,12 +11,14 @@ import math
 import re
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Optional, Union
 
-from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator,
-                      model_validator)
+import numpy as np
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag, ValidationError,
+                      ValidationInfo, field_validator, model_validator)
 
 from . import constants as C
+from . import meshes
 
 Vec3 = tuple[float, float, float]
 #: A colour: one number for grey, or [r, g, b].
@@ -128,7 +130,112 @@ class Plane(_Strict):
         return v
 
 
-Object = Annotated[Union[Sphere, Plane], Field(discriminator="type")]
+class Transform(_Strict):
+    """Applied to a mesh's vertices in this order: scale, rotate, translate."""
+    #: One factor for every axis, or [sx, sy, sz]; each non-zero.
+    scale: Union[float, Vec3] = 1.0
+    #: Degrees about X, then Y, then Z (right-handed).
+    rotate: Vec3 = (0.0, 0.0, 0.0)
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    _translate = field_validator("translate")(_check_coordinates)
+
+    @field_validator("scale")
+    @classmethod
+    def _nonzero_scale(cls, v):
+        if any(x == 0.0 for x in _rgb(v)):
+            raise ValueError("must be non-zero (a zero scale flattens the mesh)")
+        if any(abs(x) > C.MAX_COORDINATE for x in _rgb(v)):
+            raise ValueError(f"must lie within +-{C.MAX_COORDINATE:g}")
+        return v
+
+    def apply(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return meshes.transform_vertices(vertices, faces, _rgb(self.scale), self.rotate, self.translate)
+
+
+def _max_triangles() -> int:
+    return meshes.limit(C.MAX_TRIANGLES, C.MAX_TRIANGLES_ENV)
+
+
+class Triangle(_Strict):
+    type: Literal["triangle"]
+    vertices: tuple[Vec3, Vec3, Vec3]
+    material: MaterialRef
+
+    @field_validator("vertices")
+    @classmethod
+    def _coordinates(cls, v):
+        for p in v:
+            _check_coordinates(p)
+        return v
+
+    def triangles(self) -> np.ndarray:
+        """(1, 3, 3): the vertices."""
+        return np.asarray(self.vertices, dtype=np.float64).reshape(1, 3, 3)
+
+
+class Mesh(_Strict):
+    """Inline (vertices + faces) or a file (OBJ or PLY, read by trimesh), optionally transformed.
+    The triangles (transform applied) are kept on the validated object: compiling never reads
+    a file, and the scene's JSON keeps ``file`` as written."""
+    type: Literal["mesh"]
+    vertices: Optional[list[Vec3]] = None
+    #: 0-based indices into vertices, 3 (a triangle) or 4 (a quad, split into two) per face.
+    faces: Optional[list[list[Annotated[int, Field(ge=0)]]]] = None
+    #: An .obj or .ply file, relative to the scene file's (or the submission's) folder.
+    file: Optional[str] = None
+    material: MaterialRef
+    transform: Optional[Transform] = None
+    _triangles: np.ndarray = PrivateAttr(default_factory=lambda: np.empty((0, 3, 3)))
+
+    @field_validator("vertices")
+    @classmethod
+    def _coordinates(cls, v):
+        for p in v or ():
+            _check_coordinates(p)
+        return v
+
+    @model_validator(mode="after")
+    def _load(self, info: ValidationInfo) -> "Mesh":
+        if self.file is not None:
+            if self.vertices is not None or self.faces is not None:
+                raise ValueError("file: give either file or vertices and faces, not both")
+            base_dir = (info.context or {}).get("base_dir")
+            if base_dir is None:
+                raise ValueError("file: mesh files are only allowed in scene files and batch "
+                                 "submissions; use inline vertices/faces")
+            try:
+                vertices, faces = meshes.load_mesh_file(Path(base_dir), self.file)
+            except ValueError as err:
+                raise ValueError(f"file: {err}") from None
+        else:
+            if self.vertices is None or self.faces is None:
+                missing = "vertices" if self.vertices is None else "faces"
+                raise ValueError(f"{missing}: required field is missing (a mesh needs vertices "
+                                 f"and faces, or a file)")
+            count = 0
+            for i, f in enumerate(self.faces):
+                if len(f) not in (3, 4):
+                    raise ValueError(f"faces[{i}]: must have 3 or 4 vertex indices (has {len(f)})")
+                if max(f) >= len(self.vertices):
+                    raise ValueError(f"faces[{i}]: index {max(f)} is out of range "
+                                     f"({len(self.vertices)} vertices)")
+                count += len(f) - 2
+            if count > _max_triangles():
+                raise ValueError(f"faces: {count} triangles exceed the limit of {_max_triangles()} "
+                                 f"({C.MAX_TRIANGLES_ENV})")
+            vertices = np.asarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+            faces = meshes.split_faces(self.faces)
+        if self.transform is not None:
+            vertices, faces = self.transform.apply(vertices, faces)
+        self._triangles = vertices[faces]
+        return self
+
+    def triangles(self) -> np.ndarray:
+        """(m, 3, 3): every triangle's vertices, transform applied (degenerate ones included)."""
+        return self._triangles
+
+
+Object = Annotated[Union[Sphere, Plane, Triangle, Mesh], Field(discriminator="type")]
 
 
 class Camera(_Strict):
@@ -214,13 +321,17 @@ class Scene(_Strict):
                 known = ", ".join(sorted(self.materials)) or "none"
                 raise ValueError(f"objects[{i}].material: unknown material {obj.material!r} "
                                  f"(defined: {known})")
+        total = sum(len(o.triangles()) for o in self.objects if isinstance(o, (Triangle, Mesh)))
+        if total > _max_triangles():
+            raise ValueError(f"objects: {total} triangles exceed the limit of {_max_triangles()} per "
+                             f"scene ({C.MAX_TRIANGLES_ENV})")
         return self
 
-    def material_of(self, obj: Sphere | Plane) -> Diffuse | Mirror | Glass:
+    def material_of(self, obj) -> Diffuse | Mirror | Glass:
         return self.materials[obj.material] if isinstance(obj.material, str) else obj.material
 
 
-_HIDDEN_LOC = ("sphere", "plane", "diffuse", "mirror", "glass", "name", "inline")
+_HIDDEN_LOC = ("sphere", "plane", "triangle", "mesh", "diffuse", "mirror", "glass", "name", "inline")
 
 
 def error_path(loc: tuple) -> str:
@@ -246,7 +357,7 @@ _RULES = {
     "missing": "required field is missing",
 }
 #: Model-level rules name their own field at the start of the message.
-_SELF_NAMED = re.compile(r"^((?:objects\[\d+\]\.)?[a-z_]+): (.*)$", re.S)
+_SELF_NAMED = re.compile(r"^((?:objects\[\d+\]\.)?[a-z_]+(?:\[\d+\])*): (.*)$", re.S)
 
 
 def format_errors(err: ValidationError) -> list[str]:
@@ -264,12 +375,16 @@ def format_errors(err: ValidationError) -> list[str]:
     return lines
 
 
-def parse_scene(data: dict | str | bytes) -> Scene:
-    """Validate a scene given as a dict or JSON text. Raises SceneError naming each bad field."""
+def parse_scene(data: dict | str | bytes, base_dir: Path | None = None) -> Scene:
+    """Validate a scene given as a dict or JSON text. Raises SceneError naming each bad field.
+
+    base_dir is the folder a mesh's relative ``file`` resolves in (the scene file's, or a batch
+    submission's); None (plain JSON posted to the service) allows inline meshes only."""
+    context = {"base_dir": base_dir}
     try:
         if isinstance(data, (str, bytes)):
-            return Scene.model_validate_json(data)
-        return Scene.model_validate(data)
+            return Scene.model_validate_json(data, context=context)
+        return Scene.model_validate(data, context=context)
     except ValidationError as err:
         raise SceneError(format_errors(err)) from None
 
@@ -290,7 +405,7 @@ def load_scene(source: str | Path | None = None) -> Scene:
     except json.JSONDecodeError as err:
         raise SceneError([f"(file): not valid JSON at line {err.lineno} column {err.colno}: {err.msg}"]) \
             from None
-    return parse_scene(text)
+    return parse_scene(text, base_dir=path.resolve().parent)
 
 
 def builtin_scenes() -> list[str]:

@@ -8,9 +8,12 @@ costs nothing. As written here (all True) it is the general kernel.
 Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``):
   geometry = (spheres[ns, 4] = centre, radius; sphere_material[ns]; sphere_light[ns] = index into
               lights or -1; planes[np, 4] = unit normal, offset; plane_material[np];
-              lights[nl] = sphere index of each emissive sphere)
+              lights[nl] = object id of each light (an emissive sphere or triangle);
+              triangles[nt, 9] = three vertices; triangle_material[nt]; triangle_light[nt];
+              light_cdf[nl], light_probability[nl] (choice by power), light_area[nl];
+              bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh))
   materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
-Object ids: sphere i is i, plane j is ns + j.
+Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
 """
 import math
 
@@ -21,9 +24,11 @@ from . import codes
 from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
 from .camera import camera_direction
 from .jit import kernel
-from .lights import cone_pdf, sample_cone, sphere_cone
+from .bvh import bvh_closest
+from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
 from .sampling import pixel_key, sample_dim, sample_key
-from .shapes import plane_distance, sphere_roots
+from .shapes import plane_distance, sphere_distance
+from .triangles import ray_frame, triangle_distance, triangle_normal, triangle_point
 from .vec import add, dot, madd, max_abs, max_component, mul, normalize, scale, sub
 
 # --- features: tracer.specialise rewrites this block for each scene ---
@@ -34,6 +39,9 @@ HAS_MIRROR = True
 HAS_GLASS = True
 HAS_EMISSION = True
 HAS_NEE = True
+HAS_TRIANGLES = True
+HAS_BVH = True
+HAS_TRIANGLE_LIGHTS = True
 # --- end features ---
 
 INF = math.inf
@@ -46,35 +54,42 @@ LOG_FIELDS = 13
 def closest_hit(geometry, o, d, leaving, inward):
     """(t, id) of the closest hit, id -1 on a miss.
 
-    ``leaving`` is the surface the ray starts on. Both shapes are convex, so a ray cannot meet the
-    surface it leaves again, except a sphere it enters, and then only at the far root. Skipping
-    that surface instead of requiring t > epsilon is what keeps self-intersection away at any
-    scale.
+    ``leaving`` is the surface the ray starts on. Every shape is convex or flat, so a ray cannot
+    meet the surface it leaves again, except a sphere it enters, and then only at the far root.
+    Skipping that surface instead of requiring t > epsilon is what keeps self-intersection away
+    at any scale.
     """
-    spheres, planes = geometry[0], geometry[3]
+    spheres, planes, tris = geometry[0], geometry[3], geometry[6]
     ns = spheres.shape[0]
+    nt = tris.shape[0]
     t_best = INF
     hit = -1
-    if HAS_SPHERES:
-        for i in range(ns):
-            t0, t1 = sphere_roots(spheres[i, 0], spheres[i, 1], spheres[i, 2], spheres[i, 3], o, d)
-            if i == leaving:
-                if not inward:
+    if HAS_BVH:
+        t_best, hit = bvh_closest(geometry, o, d, leaving, inward, ray_frame(d))
+    else:
+        if HAS_SPHERES:
+            for i in range(ns):
+                t = sphere_distance(spheres, i, o, d, leaving, inward)
+                if t > 0.0 and t < t_best:
+                    t_best = t
+                    hit = i
+        if HAS_TRIANGLES:
+            frame = ray_frame(d)
+            for k in range(nt):
+                if ns + k == leaving:
                     continue
-                t = t1
-            else:
-                t = t0 if t0 > 0.0 else t1
-            if t > 0.0 and t < t_best:
-                t_best = t
-                hit = i
+                t = triangle_distance(tris, k, o, frame)
+                if t < t_best:
+                    t_best = t
+                    hit = ns + k
     if HAS_PLANES:
         for j in range(planes.shape[0]):
-            if ns + j == leaving:
+            if ns + nt + j == leaving:
                 continue
             t = plane_distance(planes[j, 0], planes[j, 1], planes[j, 2], planes[j, 3], o, d)
             if t < t_best:
                 t_best = t
-                hit = ns + j
+                hit = ns + nt + j
     return t_best, hit
 
 
@@ -86,14 +101,21 @@ def spawn(p, n, t, towards):
 
 
 @kernel
-def light_pdf(geometry, p, light_index):
-    """Solid-angle density with which next-event estimation picks a direction from p to the
-    light (uniform choice among lights, uniform in its cone); 0 if p is inside it."""
+def light_pdf(geometry, p, light_index, dist, cos_light):
+    """Solid-angle density with which next-event estimation picks the direction from p to the
+    light (which it meets at distance dist, at |cos| cos_light to its normal, for a triangle);
+    0 if p is inside a spherical light."""
     spheres, lights = geometry[0], geometry[5]
     s = lights[light_index]
+    if HAS_TRIANGLE_LIGHTS:
+        if s >= spheres.shape[0]:
+            return triangle_light_pdf(geometry[10][light_index], geometry[11][light_index], dist,
+                                      cos_light)
     _, _, omc = sphere_cone(p, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
     if omc <= 0.0:
         return 0.0
+    if HAS_TRIANGLE_LIGHTS:
+        return cone_pdf(omc) * geometry[10][light_index]
     return cone_pdf(omc) / lights.shape[0]
 
 
@@ -103,23 +125,44 @@ def next_event(geometry, materials, o, n, hit, inside, albedo, dmode, u_choice, 
     surface hit, seen from inside it if inside), MIS-weighted against BSDF sampling with the
     power heuristic. Returns (radiance, rays)."""
     spheres, sphere_material, lights = geometry[0], geometry[1], geometry[5]
+    ns = spheres.shape[0]
     nl = lights.shape[0]
-    k = min(int(u_choice * nl), nl - 1)
+    if HAS_TRIANGLE_LIGHTS:
+        k = choose_light(geometry[9], u_choice)
+    else:
+        k = min(int(u_choice * nl), nl - 1)
     s = lights[k]
-    axis, _, omc = sphere_cone(o, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
-    if omc <= 0.0:
-        return (0.0, 0.0, 0.0), 0
-    wi = sample_cone(axis, omc, u1, u2)
-    cos_l = dot(wi, n)
-    if cos_l <= 0.0:
-        return (0.0, 0.0, 0.0), 0
+    if HAS_TRIANGLE_LIGHTS and s >= ns:
+        # A point uniform by area on the triangle, its density converted to solid angle.
+        tri = s - ns
+        w = sub(triangle_point(geometry[6], tri, u1, u2), o)
+        dist = math.sqrt(dot(w, w))
+        wi = scale(w, 1.0 / dist)
+        cos_l = dot(wi, n)
+        cos_light = abs(dot(wi, triangle_normal(geometry[6], tri)))
+        if cos_l <= 0.0 or cos_light <= 0.0:
+            return (0.0, 0.0, 0.0), 0
+        p_light = triangle_light_pdf(geometry[10][k], geometry[11][k], dist, cos_light)
+        m_light = geometry[7][tri]
+    else:
+        axis, _, omc = sphere_cone(o, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
+        if omc <= 0.0:
+            return (0.0, 0.0, 0.0), 0
+        wi = sample_cone(axis, omc, u1, u2)
+        cos_l = dot(wi, n)
+        if cos_l <= 0.0:
+            return (0.0, 0.0, 0.0), 0
+        if HAS_TRIANGLE_LIGHTS:
+            p_light = cone_pdf(omc) * geometry[10][k]
+        else:
+            p_light = cone_pdf(omc) / nl
+        m_light = sphere_material[s]
     _, blocker = closest_hit(geometry, o, wi, hit, inside)
     if blocker != s:
         return (0.0, 0.0, 0.0), 1
-    p_light = cone_pdf(omc) / nl
     p_bsdf = diffuse_pdf(cos_l, dmode)
     weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
-    emission = materials[2][sphere_material[s]]
+    emission = materials[2][m_light]
     f = scale(albedo, INV_PI * cos_l * weight)
     return (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), 1
 
@@ -131,6 +174,8 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
     log: (n, LOG_FIELDS) array; the first n vertices of the path are written to it (for replay
     of a single sample); pass an empty one when rendering."""
     spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
+    tris, tri_material, tri_light = geometry[6], geometry[7], geometry[8]
+    nt = tris.shape[0]
     kind, albedos, emissions, iors, fresnels, emissive = materials
     sampler = iparams[codes.I_SAMPLER]
     dmode = iparams[codes.I_DIFFUSE]
@@ -177,16 +222,25 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
             # surface by rounding, a non-unit normal makes a non-unit reflected direction, and
             # along a long chain of reflections inside glass that error compounds exponentially.
             n = normalize(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])))
+        elif HAS_TRIANGLES and hit < ns + nt:
+            m = tri_material[hit - ns]
+            n = triangle_normal(tris, hit - ns)
         else:
-            m = plane_material[hit - ns]
-            n = (planes[hit - ns, 0], planes[hit - ns, 1], planes[hit - ns, 2])
+            m = plane_material[hit - ns - nt]
+            n = (planes[hit - ns - nt, 0], planes[hit - ns - nt, 1], planes[hit - ns - nt, 2])
 
         # Add emitted radiance, weighted against the light sample that could have found it.
         if HAS_EMISSION and emissive[m]:
             w = 1.0
-            if HAS_NEE and bsdf_pdf > 0.0 and hit < ns and sphere_light[hit] >= 0:
-                p_light = light_pdf(geometry, o, sphere_light[hit])
-                w = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
+            if HAS_NEE and bsdf_pdf > 0.0:
+                li = -1
+                if hit < ns:
+                    li = sphere_light[hit]
+                elif HAS_TRIANGLE_LIGHTS and hit < ns + nt:
+                    li = tri_light[hit - ns]
+                if li >= 0:
+                    p_light = light_pdf(geometry, o, li, t, abs(dot(d, n)))
+                    w = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
             e = emissions[m]
             radiance = madd(radiance, mul(throughput, (e[0], e[1], e[2])), w)
         if depth < log.shape[0]:

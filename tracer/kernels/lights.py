@@ -43,3 +43,25 @@ def sample_cone(axis, omc, u1, u2):
 def cone_pdf(omc):
     """Solid-angle density of uniform cone sampling."""
     return 1.0 / (TWO_PI * omc)
+
+
+@kernel
+def choose_light(cdf, u):
+    """The first light k with u < cdf[k] (cdf ascending, last entry 1): light k is chosen with
+    probability cdf[k] - cdf[k - 1]. Binary search."""
+    lo = 0
+    hi = cdf.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if u < cdf[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@kernel
+def triangle_light_pdf(probability, area, dist, cos_light):
+    """Solid-angle density of choosing the triangle (with probability) and a point uniform by
+    area on it, seen at distance dist and |cos| cos_light to its normal: dist^2 / (area cos)."""
+    return probability * dist * dist / (area * cos_light)

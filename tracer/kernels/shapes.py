@@ -48,3 +48,16 @@ def plane_distance(nx, ny, nz, offset, o, d):
     if t > 0.0:
         return t
     return INF
+
+
+@kernel
+def sphere_distance(spheres, i, o, d, leaving, inward):
+    """Ray parameter of the hit on sphere i (<= 0 or inf: no hit). ``leaving`` is the surface
+    the ray starts on: a sphere is convex, so a ray cannot meet the sphere it leaves again,
+    except one it enters, and then only at the far root."""
+    t0, t1 = sphere_roots(spheres[i, 0], spheres[i, 1], spheres[i, 2], spheres[i, 3], o, d)
+    if i == leaving:
+        if not inward:
+            return -1.0
+        return t1
+    return t0 if t0 > 0.0 else t1

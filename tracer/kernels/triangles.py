@@ -1,0 +1,92 @@
+"""Watertight ray/triangle intersection (Woop, Benthin and Wald, JCGT 2013; pbrt-v4 6.5.3).
+
+The ray is made the +z axis of a sheared frame (its largest direction component becomes z),
+every vertex is moved into that frame, and the three 2D edge functions decide the hit. A shared
+edge is evaluated from the same transformed vertices by both of its triangles, once as
+a.x b.y - a.y b.x and once as b.x a.y - b.y a.x: with each product and the difference rounded
+once these are exact negations, so a ray through the edge has a sign for it that the two
+triangles agree on, and it cannot pass between them. Fused multiply-adds would break that
+symmetry (one product rounded, the other exact), so the edge function is compiled without the
+contraction every other kernel allows.
+
+Triangles are rows of 9 floats: the three vertices. Each vertex is stored as given (no
+precomputed edges), so neighbours see bit-identical shared vertices.
+"""
+import math
+
+from numba import njit
+
+from .jit import kernel
+from .vec import cross, normalize
+
+INF = math.inf
+
+#: As tracer.kernels.jit.kernel but without fastmath contraction (see the module docstring).
+exact = njit(cache=True, error_model="numpy", nogil=True)
+
+
+@exact
+def edge_function(ax, ay, bx, by):
+    """ax by - ay bx with every operation rounded on its own: edge_function(b, a) is exactly
+    -edge_function(a, b)."""
+    return ax * by - ay * bx
+
+
+@kernel
+def ray_frame(d):
+    """(kx, ky, kz, sx, sy, sz) of the ray's sheared frame: kz the axis of d's largest
+    magnitude, kx and ky the next two cyclically, s the shear taking d to +z."""
+    ax, ay, az = abs(d[0]), abs(d[1]), abs(d[2])
+    kz = 0 if ax >= ay and ax >= az else (1 if ay >= az else 2)
+    kx = 0 if kz == 2 else kz + 1
+    ky = 0 if kx == 2 else kx + 1
+    dz = d[kz]
+    return kx, ky, kz, -d[kx] / dz, -d[ky] / dz, 1.0 / dz
+
+
+@kernel
+def triangle_distance(tris, k, o, frame):
+    """Ray parameter t > 0 where the ray (origin o, frame from ray_frame) meets triangle k;
+    inf on a miss. Edge and vertex hits count as hits."""
+    kx, ky, kz, sx, sy, sz = frame
+    z0 = tris[k, kz] - o[kz]
+    z1 = tris[k, 3 + kz] - o[kz]
+    z2 = tris[k, 6 + kz] - o[kz]
+    x0 = tris[k, kx] - o[kx] + sx * z0
+    y0 = tris[k, ky] - o[ky] + sy * z0
+    x1 = tris[k, 3 + kx] - o[kx] + sx * z1
+    y1 = tris[k, 3 + ky] - o[ky] + sy * z1
+    x2 = tris[k, 6 + kx] - o[kx] + sx * z2
+    y2 = tris[k, 6 + ky] - o[ky] + sy * z2
+    e0 = edge_function(x1, y1, x2, y2)
+    e1 = edge_function(x2, y2, x0, y0)
+    e2 = edge_function(x0, y0, x1, y1)
+    if (e0 < 0.0 or e1 < 0.0 or e2 < 0.0) and (e0 > 0.0 or e1 > 0.0 or e2 > 0.0):
+        return INF
+    det = e0 + e1 + e2
+    if det == 0.0:
+        return INF
+    t = (e0 * z0 * sz + e1 * z1 * sz + e2 * z2 * sz) / det
+    if t > 0.0:
+        return t
+    return INF
+
+
+@kernel
+def triangle_normal(tris, k):
+    """Unit geometric normal of triangle k, by its winding (counter-clockwise: towards you)."""
+    e1 = (tris[k, 3] - tris[k, 0], tris[k, 4] - tris[k, 1], tris[k, 5] - tris[k, 2])
+    e2 = (tris[k, 6] - tris[k, 0], tris[k, 7] - tris[k, 1], tris[k, 8] - tris[k, 2])
+    return normalize(cross(e1, e2))
+
+
+@kernel
+def triangle_point(tris, k, u1, u2):
+    """A point uniformly distributed by area on triangle k (the square-root warp)."""
+    su = math.sqrt(u1)
+    b0 = 1.0 - su
+    b1 = u2 * su
+    b2 = 1.0 - b0 - b1
+    return (b0 * tris[k, 0] + b1 * tris[k, 3] + b2 * tris[k, 6],
+            b0 * tris[k, 1] + b1 * tris[k, 4] + b2 * tris[k, 7],
+            b0 * tris[k, 2] + b1 * tris[k, 5] + b2 * tris[k, 8])
