@@ -20,7 +20,7 @@ def _size(text: str) -> tuple[int, int]:
 
 def _load(args):
     """The scene with the command line's overrides applied (validated again after them)."""
-    from tracer import SceneError, load_scene, parse_scene
+    from tracer import SceneError, load_scene, parse_scene, scene_path
     try:
         scene = load_scene(args.scene)
         data = scene.model_dump(mode="json")
@@ -31,7 +31,7 @@ def _load(args):
             r["width"], r["height"] = args.size
         if getattr(args, "seed", None) is not None:
             r["seed"] = args.seed
-        return parse_scene(data)
+        return parse_scene(data, base_dir=scene_path(args.scene).resolve().parent)
     except SceneError as err:
         sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
 

@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tracer import compile_scene, load_scene, parse_scene, pass_schedule, read_image, relmse, warm_up
+from tracer import (compile_scene, load_scene, parse_scene, pass_schedule, read_image, relmse,
+                    warm_up)
+from tracer import scene_path as scene_file_path
 from workers import LocalPool
 from workers.farm import render_progressive, warm_pool
 
@@ -57,7 +59,7 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
         for name, scene_file, overrides in configs:
             data = load_scene(scene_file or scene_path).model_dump(mode="json")
             data["render"].update(overrides, width=ref.shape[1], height=ref.shape[0], spp=max_spp)
-            scene = parse_scene(data)
+            scene = parse_scene(data, base_dir=scene_file_path(scene_file or scene_path).resolve().parent)
             compiled = compile_scene(scene)
             warm_up(compiled)
             warm_pool(pool, compiled)

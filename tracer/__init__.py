@@ -1,16 +1,18 @@
 """paintfarm's tracer: a Numba path tracer with everything of smallpaint, physically normalised.
 
 Public API: load_scene / parse_scene (validate), compile_scene (arrays + features),
-render_tile (one rectangle x sample range), Film (accumulate, estimate error), write_image.
+render_tile (one rectangle x sample range), Film (accumulate, estimate error), write_image,
+closest_hits (cast single rays).
 """
 from .compile import CompiledScene, Features, compile_scene
 from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
+from .rays import closest_hits
 from .replay import Replay, replay
-from .scene import Scene, SceneError, builtin_scenes, error_path, load_scene, parse_scene
+from .scene import Scene, SceneError, builtin_scenes, error_path, load_scene, parse_scene, scene_path
 from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile_grid, warm_up
 
 __all__ = ["CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
-           "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
-           "render_tile", "tile_grid", "warm_up", "Replay", "replay"]
+           "load_scene", "parse_scene", "scene_path", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
+           "render_tile", "tile_grid", "warm_up", "Replay", "replay", "closest_hits"]

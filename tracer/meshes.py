@@ -57,6 +57,29 @@ def split_faces(faces: list) -> np.ndarray:
     return out
 
 
+def fan_split(polygons) -> np.ndarray:
+    """Polygons (sequences of >= 3 indices) -> triangles (m, 3): i,j,k,l,... -> ijk, ikl, ..."""
+    out = [(f[0], f[j], f[j + 1]) for f in polygons for j in range(1, len(f) - 1)]
+    return np.asarray(out, dtype=np.int64).reshape(-1, 3)
+
+
+def _read_ply_polygons(path: Path, name: str, first_error: Exception):
+    import plyfile
+    try:
+        ply = plyfile.PlyData.read(str(path))
+        v = ply["vertex"]
+        vertices = np.stack([np.asarray(v[c], dtype=np.float64) for c in "xyz"], axis=1)
+        face = ply["face"]
+        key = "vertex_indices" if "vertex_indices" in face.data.dtype.names else "vertex_index"
+        polygons = face[key]
+    except Exception as err:
+        raise ValueError(f"cannot read {name!r} as a mesh: {type(first_error).__name__}: "
+                         f"{first_error} (and as a PLY: {type(err).__name__}: {err})") from None
+    if any(len(f) < 3 for f in polygons):
+        raise ValueError(f"{name!r} has a face of fewer than 3 vertices")
+    return vertices, fan_split(polygons)
+
+
 def resolve_inside(base_dir: Path, name: str) -> Path:
     """The file name names inside base_dir (symlinks resolved), or ValueError."""
     if Path(name).is_absolute():
@@ -88,15 +111,16 @@ def load_mesh_file(base_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     import trimesh  # heavy: only scenes with mesh files pay for the import
     try:
         mesh = trimesh.load(str(path), force="mesh", process=False)
+        faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), dtype=np.int64).reshape(-1, 3)
+        vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=np.float64).reshape(-1, 3)
     except ImportError as err:
         raise ValueError(f"cannot read {name!r}: a library trimesh needs is missing ({err})") from None
     except Exception as err:  # trimesh raises anything from ValueError to IndexError on bad files
-        hint = ""
-        if path.suffix.lower() == ".ply":
-            hint = " (a binary PLY whose faces mix triangles and quads cannot be read: triangulate it)"
-        raise ValueError(f"cannot read {name!r} as a mesh: {type(err).__name__}: {err}{hint}") from None
-    faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), dtype=np.int64).reshape(-1, 3)
-    vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=np.float64).reshape(-1, 3)
+        if path.suffix.lower() != ".ply":
+            raise ValueError(f"cannot read {name!r} as a mesh: {type(err).__name__}: {err}") from None
+        # trimesh 5.2 cannot read a binary PLY whose faces mix triangles and quads; plyfile reads
+        # any PLY, and its polygons are fan-split here.
+        vertices, faces = _read_ply_polygons(path, name, err)
     if len(faces) == 0:
         raise ValueError(f"{name!r} holds no triangles (not a mesh)")
     max_tris = limit(C.MAX_FILE_TRIANGLES, C.MAX_FILE_TRIANGLES_ENV)

@@ -389,13 +389,23 @@ def parse_scene(data: dict | str | bytes, base_dir: Path | None = None) -> Scene
         raise SceneError(format_errors(err)) from None
 
 
-def load_scene(source: str | Path | None = None) -> Scene:
-    """Load a scene from a file path or a built-in name; None gives the built-in room."""
+def scene_path(source: str | Path | None = None) -> Path:
+    """The file a scene source names: a path, or a built-in name; None: the built-in room.
+    Its folder is where the scene's mesh files resolve (base_dir of parse_scene)."""
     if source is None:
         source = DEFAULT_SCENE
     path = Path(source)
     if not path.exists() and (BUILTIN_SCENES / path.name).exists():
         path = BUILTIN_SCENES / path.name
+    return path
+
+
+def load_scene(source: str | Path | None = None) -> Scene:
+    """Load a scene from a file path or a built-in name; None gives the built-in room. Mesh
+    files resolve in the scene file's folder."""
+    if source is None:
+        source = DEFAULT_SCENE
+    path = scene_path(source)
     try:
         text = path.read_text()
     except OSError as err:

@@ -361,3 +361,12 @@ def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
     uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
     d = camera_direction(fparams, width, iparams[codes.I_HEIGHT], px + ux, py + uy)
     return trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s, log)
+
+
+@kernel
+def closest_hits(geometry, origins, directions, t_out, id_out):
+    """closest_hit for each row of origins and (unit) directions, from no surface."""
+    for r in range(origins.shape[0]):
+        o = (origins[r, 0], origins[r, 1], origins[r, 2])
+        d = (directions[r, 0], directions[r, 1], directions[r, 2])
+        t_out[r], id_out[r] = closest_hit(geometry, o, d, -1, False)

@@ -6,30 +6,36 @@ edge is evaluated from the same transformed vertices by both of its triangles, o
 a.x b.y - a.y b.x and once as b.x a.y - b.y a.x: with each product and the difference rounded
 once these are exact negations, so a ray through the edge has a sign for it that the two
 triangles agree on, and it cannot pass between them. Fused multiply-adds would break that
-symmetry (one product rounded, the other exact), so the edge function is compiled without the
-contraction every other kernel allows.
+symmetry (one product rounded, the other exact), so the edge function keeps its products out
+of the contraction every other kernel allows (see edge_function).
 
 Triangles are rows of 9 floats: the three vertices. Each vertex is stored as given (no
 precomputed edges), so neighbours see bit-identical shared vertices.
 """
 import math
 
-from numba import njit
-
 from .jit import kernel
 from .vec import cross, normalize
 
 INF = math.inf
 
-#: As tracer.kernels.jit.kernel but without fastmath contraction (see the module docstring).
-exact = njit(cache=True, error_model="numpy", nogil=True)
 
-
-@exact
+@kernel
 def edge_function(ax, ay, bx, by):
     """ax by - ay bx with every operation rounded on its own: edge_function(b, a) is exactly
-    -edge_function(a, b)."""
-    return ax * by - ay * bx
+    -edge_function(a, b).
+
+    Both products are compared as well as subtracted: a product with a second use is never
+    fused into a multiply-add (LLVM fuses a multiply only into its single use), and the
+    comparison changes nothing (equal products subtract to 0). Measured: with plain
+    ``ax * by - ay * bx`` (fused) 4 of 2562 rays from the centre of an icosphere through its
+    vertices and edge midpoints leaked, also with this helper compiled separately without
+    fastmath; with this form, none (tests/tracer/test_triangles.py)."""
+    p = ax * by
+    q = ay * bx
+    if p == q:
+        return 0.0
+    return p - q
 
 
 @kernel
@@ -45,10 +51,10 @@ def ray_frame(d):
 
 
 @kernel
-def triangle_distance(tris, k, o, frame):
-    """Ray parameter t > 0 where the ray (origin o, frame from ray_frame) meets triangle k;
-    inf on a miss. Edge and vertex hits count as hits."""
-    kx, ky, kz, sx, sy, sz = frame
+def sheared_edges(tris, k, o, kx, ky, kz, sx, sy):
+    """The three edge functions of triangle k in the ray's sheared frame, and its vertices'
+    z (unscaled). A vertex's sheared coordinates come out bit-identical in every triangle that
+    shares it, whichever slot it sits in: the same operations on the same numbers."""
     z0 = tris[k, kz] - o[kz]
     z1 = tris[k, 3 + kz] - o[kz]
     z2 = tris[k, 6 + kz] - o[kz]
@@ -58,15 +64,22 @@ def triangle_distance(tris, k, o, frame):
     y1 = tris[k, 3 + ky] - o[ky] + sy * z1
     x2 = tris[k, 6 + kx] - o[kx] + sx * z2
     y2 = tris[k, 6 + ky] - o[ky] + sy * z2
-    e0 = edge_function(x1, y1, x2, y2)
-    e1 = edge_function(x2, y2, x0, y0)
-    e2 = edge_function(x0, y0, x1, y1)
+    return (edge_function(x1, y1, x2, y2), edge_function(x2, y2, x0, y0),
+            edge_function(x0, y0, x1, y1), z0, z1, z2)
+
+
+@kernel
+def triangle_distance(tris, k, o, frame):
+    """Ray parameter t > 0 where the ray (origin o, frame from ray_frame) meets triangle k;
+    inf on a miss. Edge and vertex hits count as hits."""
+    kx, ky, kz, sx, sy, sz = frame
+    e0, e1, e2, z0, z1, z2 = sheared_edges(tris, k, o, kx, ky, kz, sx, sy)
     if (e0 < 0.0 or e1 < 0.0 or e2 < 0.0) and (e0 > 0.0 or e1 > 0.0 or e2 > 0.0):
         return INF
     det = e0 + e1 + e2
     if det == 0.0:
         return INF
-    t = (e0 * z0 * sz + e1 * z1 * sz + e2 * z2 * sz) / det
+    t = (e0 * z0 + e1 * z1 + e2 * z2) * sz / det
     if t > 0.0:
         return t
     return INF
