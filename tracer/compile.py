@@ -4,6 +4,7 @@ Parameters stop here: the kernels see arrays and integer codes, never dicts or s
 """
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 
@@ -62,6 +63,25 @@ class CompiledScene:
     materials: tuple
     #: Warnings about the scene worth showing the user (e.g. infinite-variance roulette).
     warnings: tuple[str, ...] = ()
+    #: A hash of everything the kernel reads: equal keys render identically. Workers keep
+    #: scenes by it, so a big scene travels to each worker once, not with every tile.
+    key: str = ""
+
+    def nbytes(self) -> int:
+        """Bytes of the scene's arrays (what a worker holds)."""
+        arrays = (self.fparams, self.iparams, *self.geometry, *self.materials)
+        return int(sum(a.nbytes for a in arrays))
+
+
+def content_key(features: Features, arrays) -> str:
+    """BLAKE2 of the features and of every array's dtype, shape and bytes."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(features.tag().encode())
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes() if a.size else b"")
+    return h.hexdigest()
 
 
 def _normalized(v) -> np.ndarray:
@@ -221,10 +241,12 @@ def compile_scene(scene: Scene) -> CompiledScene:
     scattering = albedo[chained]
     warning = fixed_roulette_warning(scene, float(scattering.max()) if scattering.size else 0.0)
     dropped_warning = (f"dropped {dropped} degenerate triangles (zero area or NaN)" if dropped else None)
+    fparams = _camera(scene)
+    geometry = (sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
+                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh)
+    mats = (kinds, albedo, emission, ior, fresnel, emissive)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,
-        fparams=_camera(scene), iparams=ip,
-        geometry=(sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
-                  tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh),
-        materials=(kinds, albedo, emission, ior, fresnel, emissive),
-        warnings=tuple(w for w in (warning, dropped_warning) if w))
+        fparams=fparams, iparams=ip, geometry=geometry, materials=mats,
+        warnings=tuple(w for w in (warning, dropped_warning) if w),
+        key=content_key(features, (fparams, ip, *geometry, *mats)))

@@ -6,12 +6,21 @@ concurrent.futures ones so the job manager treats both backends alike.
 """
 from __future__ import annotations
 
+import dataclasses
+import threading
+from collections import OrderedDict
 from concurrent.futures import Future
 
 from distributed import Client
 
 from .local import WorkerCrashed
-from .task import TileTask, run_tile_task
+from .task import SCENE_CACHE_SIZE, TileTask, run_tile_task
+
+
+def run_tile_task_on(task: TileTask, scene) -> object:
+    """run_tile_task with the scene passed separately: Dask hands each worker a scattered
+    scene once and keeps it in the worker's memory, so only the small task travels per tile."""
+    return run_tile_task(dataclasses.replace(task, scene=scene))
 
 
 #: Fairness numbers stay below this, so they never outrank a priority step.
@@ -25,6 +34,20 @@ class DaskPool:
 
     def __init__(self, address: str, timeout: float = 30.0):
         self.client = Client(address, timeout=timeout, set_as_default=False)
+        self._scenes: OrderedDict[str, object] = OrderedDict()  # scene key -> scattered future
+        self._scenes_lock = threading.Lock()
+
+    def _scattered(self, scene):
+        with self._scenes_lock:
+            future = self._scenes.get(scene.key)
+            if future is None:
+                # On every worker: a replica survives the death of any one of them.
+                future = self.client.scatter(scene, hash=False, broadcast=True)
+                self._scenes[scene.key] = future
+                while len(self._scenes) > SCENE_CACHE_SIZE:
+                    self._scenes.popitem(last=False)  # tasks that use it still hold it
+            self._scenes.move_to_end(scene.key)
+            return future
 
     @property
     def size(self) -> int:
@@ -37,7 +60,8 @@ class DaskPool:
     def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
         # Dask runs higher priority numbers first: rank by priority, then by fairness (lower
         # first), as the local pool does.
-        dask_future = self.client.submit(run_tile_task, task, pure=False,
+        dask_future = self.client.submit(run_tile_task_on, task.by_reference(),
+                                         self._scattered(task.scene), pure=False,
                                          priority=priority * FAIRNESS_SPAN - fairness)
         out: Future = Future()
 

@@ -19,7 +19,7 @@ import traceback
 from concurrent.futures import Future
 from multiprocessing.connection import wait
 
-from .task import TileTask, run_tile_task
+from .task import SceneCache, TileTask, run_tile_task
 
 #: A tile is tried on this many worker processes before its job is failed.
 DEFAULT_MAX_ATTEMPTS = 3
@@ -34,6 +34,7 @@ class TaskFailed(RuntimeError):
 
 
 def _worker_main(conn) -> None:
+    scenes = SceneCache()
     while True:
         try:
             task = conn.recv()
@@ -42,7 +43,11 @@ def _worker_main(conn) -> None:
         if task is None:
             return
         try:
-            conn.send(("ok", run_tile_task(task)))
+            full = scenes.resolve(task)
+            if full is None:  # dropped from this worker's cache: ask for the whole task
+                conn.send(("missing", None))
+                continue
+            conn.send(("ok", run_tile_task(full)))
         except Exception:  # report, never die of a task's error
             conn.send(("error", traceback.format_exc()))
 
@@ -54,12 +59,17 @@ class _Worker:
         self.process.start()
         child.close()
         self.job = None  # (future, task, attempts) while busy
+        self.scenes: set[str] = set()  # keys of the scenes sent to this process whole
 
 
 class LocalPool:
-    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS):
+    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+                 ship_scenes_once: bool = True):
+        """ship_scenes_once: send each compiled scene to a worker once and then refer to it by
+        key (False sends it with every tile, as before; for measuring the difference)."""
         if workers < 1:
             raise ValueError("workers: must be >= 1")
+        self._ship_once = ship_scenes_once
         self._ctx = mp.get_context("spawn")  # no fork of a threaded server process
         self._max_attempts = max_attempts
         self._lock = threading.Lock()
@@ -126,17 +136,28 @@ class LocalPool:
                     # A retried task's future is running already; a cancelled one is skipped.
                     if future.running() or future.set_running_or_notify_cancel():
                         w.job = (key, future, task, attempts)
-                        w.conn.send(task)
+                        self._send(w, task)
                         break
                 if not self._queue:
                     break
+
+    def _send(self, w: _Worker, task: TileTask, whole: bool = False) -> None:
+        key = task.scene.key
+        if self._ship_once and key and key in w.scenes and not whole:
+            w.conn.send(task.by_reference())
+        else:
+            w.conn.send(task)
+            w.scenes.add(key)
 
     def _finish(self, w: _Worker) -> None:
         try:
             status, payload = w.conn.recv()
         except (EOFError, OSError):
             return  # the process died mid-send: its sentinel handles it
-        _, future, _, _ = w.job
+        _, future, task, _ = w.job
+        if status == "missing":
+            self._send(w, task, whole=True)
+            return
         w.job = None
         if status == "ok":
             future.set_result(payload)

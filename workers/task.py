@@ -1,8 +1,10 @@
 """The unit of work every backend runs: one rectangle x one sample range of one scene."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
+from collections import OrderedDict
 from dataclasses import dataclass
 
 from tracer import CompiledScene, Rect, TileResult, TileState, render_tile
@@ -13,6 +15,43 @@ from tracer import CompiledScene, Rect, TileResult, TileState, render_tile
 FAULT_ENV = "PAINTFARM_FAULT_KILL_TILE"
 
 
+#: Compiled scenes a worker process keeps, by key; the least recently used goes first.
+SCENE_CACHE_SIZE = 4
+
+
+@dataclass(frozen=True)
+class SceneRef:
+    """Stands in for a CompiledScene the worker already holds (CompiledScene.key)."""
+    key: str
+
+
+class SceneCache:
+    """A worker's scenes by key: a big scene is sent to each worker once, not with every tile."""
+
+    def __init__(self, size: int = SCENE_CACHE_SIZE):
+        self.size = size
+        self._scenes: OrderedDict[str, CompiledScene] = OrderedDict()
+
+    def put(self, scene: CompiledScene) -> None:
+        self._scenes[scene.key] = scene
+        self._scenes.move_to_end(scene.key)
+        while len(self._scenes) > self.size:
+            self._scenes.popitem(last=False)
+
+    def resolve(self, task: "TileTask") -> "TileTask | None":
+        """The task with its scene: kept from a full task, or looked up for a SceneRef (None
+        when this worker does not hold it)."""
+        if isinstance(task.scene, SceneRef):
+            scene = self._scenes.get(task.scene.key)
+            if scene is None:
+                return None
+            self._scenes.move_to_end(scene.key)
+            return dataclasses.replace(task, scene=scene)
+        if task.scene.key:
+            self.put(task.scene)
+        return task
+
+
 @dataclass(frozen=True)
 class TileTask:
     scene: CompiledScene
@@ -21,6 +60,10 @@ class TileTask:
     sample_count: int
     start: TileState | None = None
     job_id: str = ""
+
+    def by_reference(self) -> "TileTask":
+        """This task with its scene replaced by a SceneRef: a few hundred bytes to send."""
+        return dataclasses.replace(self, scene=SceneRef(self.scene.key))
 
     def describe(self) -> str:
         r = self.rect
