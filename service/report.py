@@ -320,7 +320,11 @@ def write_report(out_dir: str | Path, rows: list[SubmissionRow],
     """Write report.csv, report.json, contact_sheet.png and index.html into out_dir.
 
     thumbnails maps a student id to its image (H x W x 3: linear float, or uint8 display) or
-    None; a row without one gets a labelled placeholder. Returns the paths written."""
+    None; a row without one gets a labelled placeholder. The FLIP maps that write_submission
+    left in out_dir/<student_dirname>/flip.png go into index.html beside the FLIP figures.
+    Returns the paths written."""
+    from PIL import Image
+
     from service.contact_sheet import contact_sheet
     from service.report_html import report_html
 
@@ -328,8 +332,15 @@ def write_report(out_dir: str | Path, rows: list[SubmissionRow],
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / name for name in ("report.csv", "report.json", "contact_sheet.png",
                                          "index.html")]
+    flip_maps = {}
+    for row in rows:
+        flip_png = out_dir / student_dirname(row.student) / "flip.png"
+        if row.flip is not None and flip_png.is_file():
+            with Image.open(flip_png) as picture:
+                flip_maps[row.student] = np.asarray(picture.convert("RGB"))
     write_csv(paths[0], rows)
     _write_text(paths[1], _json(report_data(rows, title=title, options=options)))
     contact_sheet(rows, thumbnails, title=title).save(paths[2])
-    _write_text(paths[3], report_html(rows, thumbnails, title=title, options=options))
+    _write_text(paths[3], report_html(rows, thumbnails, title=title, options=options,
+                                      flip_maps=flip_maps))
     return paths

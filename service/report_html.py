@@ -32,7 +32,8 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 th button { font: inherit; font-weight: bold; border: 0; background: none; cursor: pointer; padding: 0; }
 th[aria-sort="ascending"] button::after { content: " \\25B2"; }
 th[aria-sort="descending"] button::after { content: " \\25BC"; }
-img.thumb { width: 96px; height: 96px; image-rendering: auto; display: block; }
+img.thumb { width: 96px; height: 96px; display: block; }
+img.flipmap { width: 64px; height: 64px; display: block; margin: 0.3em 0 0 auto; }
 .student { font-weight: bold; overflow-wrap: anywhere; }
 .stop { font-size: 0.85em; color: #444; margin-top: 0.3em; }
 .links a { margin-right: 0.5em; font-size: 0.85em; }
@@ -131,7 +132,7 @@ def _links(row: "SubmissionRow", has_image: bool) -> str:
         f'<a href="{e(folder)}/{name}">{name}</a>' for name in names) + "</div>"
 
 
-def _row(row: "SubmissionRow", image: np.ndarray | None) -> str:
+def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | None) -> str:
     try:
         picture = thumbnail(image) if image is not None else placeholder(row)
     except Exception:
@@ -160,6 +161,11 @@ def _row(row: "SubmissionRow", image: np.ndarray | None) -> str:
             pixels = row.width * row.height if row.width and row.height else None
             text = f"{row.width}x{row.height}" if pixels else ""
             cells.append(f'<td class="num" data-sort="{pixels or ""}">{text}</td>')
+        elif header == "FLIP" and flip_map is not None and row.flip is not None:
+            # The error map under the figure: where the image differs, at a glance.
+            cells.append(f'<td class="num" data-sort="{e(row.flip)}">{e(_number(row.flip))}'
+                         f'<a href="{e(_folder(row))}/flip.png"><img class="flipmap" alt="FLIP map"'
+                         f' src="{_png_uri(thumbnail(flip_map))}"></a></td>')
         else:
             value = getattr(row, field)
             if numeric:
@@ -179,7 +185,10 @@ def _options(options: dict) -> str:
 
 
 def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | None], *,
-                title: str, options: dict) -> str:
+                title: str, options: dict, flip_maps: dict[str, np.ndarray] | None = None) -> str:
+    """The page. thumbnails as for the contact sheet; flip_maps (uint8 FLIP error maps by
+    student) are shown under the FLIP figures."""
+    flip_maps = flip_maps or {}
     from service.report import counts
     number = ' data-type="number"'
     heads = "".join(
@@ -189,7 +198,8 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
         for header, _, numeric in _COLUMNS)
     tally = "".join(f'<span class="badge status-{e(status)}">{e(status)} {n}</span>'
                     for status, n in counts(rows).items() if n)
-    body = "\n".join(_row(row, thumbnails.get(row.student)) for row in rows)
+    body = "\n".join(_row(row, thumbnails.get(row.student), flip_maps.get(row.student))
+                     for row in rows)
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>

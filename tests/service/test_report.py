@@ -338,3 +338,19 @@ def test_html_sort_keys_and_links_follow_the_rows(tmp_path):
     assert "%252E%252E/results.json" in hrefs and not any(h.startswith("%252E%252E/image") for h in hrefs)
     sorts = [v for t, n, v in page.attrs if n == "data-sort"]
     assert "alice" in sorts and "0.05" in sorts
+
+
+def test_index_html_shows_the_flip_maps_write_submission_left(tmp_path):
+    ref = np.linspace(0, 1, 32 * 24 * 3, dtype=np.float32).reshape(24, 32, 3)
+    graded = {}
+    for student, factor in (("alice", 1.0), ("..", 1.5)):
+        g = grade(ref * np.float32(factor), ref)
+        graded[student] = apply_grade(done_row(student), g)
+        write_submission(tmp_path / student_dirname(student), graded[student], ref * factor,
+                         {}, g, pass_flip=0.1)
+    rows = [graded["alice"], graded[".."], invalid_row()]
+    write_report(tmp_path, rows, {"alice": ref, "..": ref}, title="t", options={})
+    page = Page()
+    page.feed((tmp_path / "index.html").read_text())
+    assert sum(1 for t, n, v in page.attrs if t == "img" and n == "class" and v == "flipmap") == 2
+    assert "%252E%252E/flip.png" in [v for t, n, v in page.attrs if n == "href"]
