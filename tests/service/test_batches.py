@@ -20,7 +20,7 @@ from tracer import read_image
 
 #: A small budget so the example course renders in seconds.
 BUDGET = ["--spp", "8", "--size", "48x48", "--workers", "2", "--quiet"]
-VALID = {"ada", "bjørn", "chen", "jo"}
+VALID = {"ada", "bjørn", "chen", "jo", "lena"}  # lena: a mesh from an OBJ file
 
 
 def paintfarm(*args, check=True, env=None):
@@ -37,10 +37,10 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
     run = paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3")
     assert run.returncode == 0
     last = run.stdout.strip().splitlines()[-1]
-    assert re.fullmatch(rf"batch: 10 submissions: 4 done, 6 invalid, 0 failed, 0 canceled in "
+    assert re.fullmatch(rf"batch: 12 submissions: 5 done, 7 invalid, 0 failed, 0 canceled in "
                         rf"[0-9.]+ s; report in {re.escape(str(out))}", last), last
     report = read_csv(out / "report.csv")
-    assert len(report) == 10
+    assert len(report) == 12
     st = statuses(report)
     assert {k for k, v in st.items() if v == "done"} == VALID
     assert all(v == "invalid" for k, v in st.items() if k not in VALID)
@@ -60,7 +60,7 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
     eve = json.loads((out / "eve" / "results.json").read_text())
     assert eve["score"] == 0 and eve["gradable"] is False
     assert "scene.objects[0].radius: must be > 0.0" in eve["tests"][0]["output"]
-    assert json.loads((out / "report.json").read_text())["counts"]["invalid"] == 6
+    assert json.loads((out / "report.json").read_text())["counts"]["invalid"] == 7
     assert (out / "contact_sheet.png").read_bytes()[:4] == b"\x89PNG"
     html = (out / "index.html").read_text()
     assert "bjørn" in html and "scene: the scene file is empty" in html
@@ -149,7 +149,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         b = wait_batch(c, r.json()["id"])
         rows = {s["student"]: s for s in b["submissions"]}
         assert b["status"] == "done" and b["progress"] == 1.0
-        assert b["counts"]["done"] == 4 and b["counts"]["invalid"] == len(rows) - 4
+        assert b["counts"]["done"] == 5 and b["counts"]["invalid"] == len(rows) - 5
         assert "refused as a zip bomb" in rows["bomb"]["errors"][0]
         assert any("path escapes" in e for s in rows.values() for e in s["errors"])
         for s in rows.values():
@@ -161,7 +161,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert report.status_code == 200 and report.headers["content-type"].startswith("text/csv")
         table = list(csv.DictReader(io.StringIO(report.content.decode("utf-8-sig"))))
         assert {t["student"] for t in table} == set(rows)
-        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 4
+        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 5
         sheet = c.get(f"/batches/{b['id']}/contact_sheet.png")
         assert sheet.headers["content-type"] == "image/png" and sheet.content[:4] == b"\x89PNG"
         results = zipfile.ZipFile(io.BytesIO(c.get(f"/batches/{b['id']}/results.zip").content))
@@ -219,23 +219,32 @@ def test_service_batch_json_bad_options_and_cancel(server):
 
 def test_killed_service_finishes_the_batch_with_every_submission_once(make_server, tmp_path):
     server = make_server()
-    subs = [{"student": f"student{i}", "scene": room(48, 48, spp=64 * (1 + i % 3))} for i in range(6)]
+    z = tmp_path / "course.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        for i in range(5):
+            zf.writestr(f"student{i}.json", json.dumps(room(48, 48, spp=64 * (1 + i % 3))))
+        for p in (COURSE / "lena").iterdir():  # a mesh file: the restarted job must find it again
+            zf.write(p, f"lena/{p.name}")
     with server.client() as c:
-        b = c.post("/batches", json={"submissions": subs, "tile_size": 16}).json()
+        b = c.post("/batches", data={"tile_size": "16", "spp": "128", "size": "48x48"},
+                   files={"file": ("c.zip", z.read_bytes())}).json()
         wait_batch(c, b["id"], check=lambda x: x["counts"]["done"] >= 1 and x["counts"]["done"] < 6)
     server.kill9()
     server.start()
     with server.client() as c:
         done = wait_batch(c, b["id"])
-        assert done["status"] == "done" and done["counts"]["done"] == 6
+        assert done["status"] == "done" and done["counts"]["done"] == 6, done["submissions"]
         table = read_csv_text(c.get(f"/batches/{b['id']}/report.csv").content)
-        assert sorted(t["student"] for t in table) == sorted(s["student"] for s in subs)
+        assert sorted(t["student"] for t in table) == sorted(s["student"] for s in b["submissions"])
         jobs = c.get("/jobs").json()
         # One job per submission: none was rendered a second time from scratch.
         assert len([j for j in jobs if j["id"].startswith(b["id"])]) == 6
         assert {s["job_id"] for s in done["submissions"]} == {s["job_id"] for s in b["submissions"]}
         for s in done["submissions"]:
-            assert c.get(f"/jobs/{s['job_id']}").json()["progress"]["spp_done"] == s["spp"]
+            job = c.get(f"/jobs/{s['job_id']}").json()
+            # Every job came back from its record, lena's with its mesh file found again.
+            assert job["status"] == "done" and job["error"] is None, job
+            assert job["progress"]["spp_done"] == s["spp"]
 
 
 def read_csv_text(content: bytes) -> list[dict]:
