@@ -189,6 +189,38 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert c.get("/batches/nope").status_code == 404
 
 
+def test_cli_batch_on_a_server_downloads_the_same_report(server, tmp_path):
+    out = tmp_path / "remote"
+    run = paintfarm("batch", str(COURSE), "-o", str(out), "--server", server.url, "--spp", "8",
+                    "--size", "48x48", "--seed", "3", "--quiet")
+    assert run.stdout.strip().splitlines()[-1].startswith("batch: 12 submissions: 5 done, 7 invalid")
+    assert {r["student"] for r in read_csv(out / "report.csv")} == {
+        p.name.removesuffix(".json") for p in COURSE.iterdir()}
+    local = tmp_path / "local"
+    paintfarm("batch", str(COURSE), "-o", str(local), *BUDGET, "--seed", "3")
+    for student in VALID:
+        assert np.array_equal(read_image(out / student / "image.exr"),
+                              read_image(local / student / "image.exr")), student
+    down = paintfarm("batch", str(COURSE), "-o", str(out), "--server", "http://127.0.0.1:9",
+                     check=False)
+    assert down.returncode == 2 and "--server" in down.stderr
+
+
+def test_a_job_posted_beside_a_batch_runs_first(server):
+    """Batch jobs run at priority -1: what a person posts and watches is not stuck behind them."""
+    subs = [{"student": f"s{i}", "scene": room(64, 64, spp=400)} for i in range(3)]
+    with server.client() as c:
+        b = c.post("/batches", json={"submissions": subs}).json()
+        wait_batch(c, b["id"], check=lambda x: x["counts"]["running"] >= 1)
+        job = c.post("/jobs", json={"scene": room(32, 32, spp=16)}).json()
+        from tests.service.conftest import wait_job
+        assert wait_job(c, job["id"])["status"] == "done"
+        batch = c.get(f"/batches/{b['id']}").json()
+        assert batch["counts"]["done"] < 3  # the job finished while the batch still rendered
+        c.post(f"/batches/{b['id']}/cancel")
+        wait_batch(c, b["id"])
+
+
 def test_service_batch_json_bad_options_and_cancel(server):
     with server.client() as c:
         bad = c.post("/batches", json={"submissions": [{"student": "a", "scene": room()}],
