@@ -1,15 +1,24 @@
 """create_app(): the FastAPI application, its routers, and the worker backend's lifetime."""
 from __future__ import annotations
 
+import ipaddress
+import logging
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
 
 from . import errors
+from .auth import TokenStore
+from .body_limit import BodyLimit
 from .config import Settings
 from .jobs import JobManager
+from .quotas import RateLimiter
 from .routes import health, images, jobs
+from .scene_schema import openapi_components
 from .store import Store
+
+log = logging.getLogger("paintfarm")
 
 
 def make_backend(settings: Settings):
@@ -17,7 +26,32 @@ def make_backend(settings: Settings):
         from workers.dask import DaskPool
         return DaskPool(settings.scheduler)
     from workers import LocalPool
-    return LocalPool(settings.workers)
+    return LocalPool(settings.workers, nice=settings.worker_nice)
+
+
+def loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _openapi(app: FastAPI):
+    """FastAPI's document plus the scene format's schema (JobCreate.scene refers to it)."""
+    if app.openapi_schema is None:
+        doc = get_openapi(title=app.title, version=app.version, description=app.description,
+                          routes=app.routes, tags=app.openapi_tags)
+        components = doc.setdefault("components", {}).setdefault("schemas", {})
+        components.update(openapi_components(app.state.settings))
+        components.update(errors.openapi_components())
+        for operations in doc["paths"].values():
+            for method, op in operations.items():
+                if method not in ("get", "head") and "security" in op:
+                    op["security"] = [{"HTTPBearer": []}]  # ?token= and the cookie: GET only
+        app.openapi_schema = doc
+    return app.openapi_schema
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -25,6 +59,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        if not loopback(settings.host) and not app.state.tokens.enabled:
+            log.warning("paintfarm listens on %s beyond loopback without tokens: anyone who can "
+                        "reach port %d can submit, cancel and delete jobs. Create one with "
+                        "`paintfarm token add NAME --role staff --data-dir %s`.",
+                        settings.host, settings.port, settings.data_dir)
         backend = make_backend(settings)
         store = Store(settings.data_dir)
         app.state.manager = JobManager(settings, backend, store)
@@ -37,10 +76,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="paintfarm", version="0.1.0", lifespan=lifespan,
                   description="Render jobs for a physically based path tracer. POST a scene, "
-                              "watch it converge, fetch EXR or PNG at any time.")
+                              "watch it converge, fetch EXR or PNG at any time. With tokens "
+                              "(`paintfarm token add`), send `Authorization: Bearer <token>`.")
     app.state.settings = settings
+    app.state.tokens = TokenStore(settings.data_dir)
+    app.state.rate_limiter = RateLimiter(settings)
     errors.install(app)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes, drain=settings.max_drain_bytes)
     app.include_router(jobs.router)
     app.include_router(images.router)
     app.include_router(health.router)
+    app.openapi = lambda: _openapi(app)
     return app

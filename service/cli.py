@@ -1,4 +1,4 @@
-"""The `paintfarm` command: render | bench | serve | submit."""
+"""The `paintfarm` command: render | bench | serve | submit | token | convergence."""
 from __future__ import annotations
 
 import argparse
@@ -156,7 +156,8 @@ def cmd_submit(args) -> None:
     for key in ("priority", "time_limit_s", "target_error", "name", "tile_size"):
         if getattr(args, key) is not None:
             body[key] = getattr(args, key)
-    with httpx.Client(base_url=args.server, timeout=30) as client:
+    headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
+    with httpx.Client(base_url=args.server, timeout=30, headers=headers) as client:
         r = client.post("/jobs", json=body)
         if r.status_code != 202:
             sys.exit(f"rejected ({r.status_code}):\n  " + "\n  ".join(r.json().get("errors", [r.text])))
@@ -180,6 +181,35 @@ def cmd_submit(args) -> None:
             with open(args.output, "wb") as f:
                 f.write(img.content)
             print(f"wrote {args.output}")
+
+
+def _token_store(args):
+    from .auth import TokenStore
+    from .config import Settings
+    return TokenStore(args.data_dir or Settings.from_env().data_dir)
+
+
+def cmd_token(args) -> None:
+    from .auth import Role
+    store = _token_store(args)
+    if args.action == "add":
+        limits = {k: getattr(args, k) for k in ("max_active_jobs", "max_pixel_samples",
+                                                "core_seconds_per_day", "requests_per_s")
+                  if getattr(args, k, None) is not None}
+        try:
+            token = store.add(args.name, Role(args.role), limits)
+        except ValueError as err:
+            sys.exit(str(err))
+        print(token)
+        print(f"token for {args.name!r} ({args.role}) saved as a hash in {store.path}; "
+              "it is shown only now", file=sys.stderr)
+    elif args.action == "list":
+        for e in store.list():
+            when = time.strftime("%Y-%m-%d %H:%M", time.localtime(e["created_at"]))
+            extra = " ".join(f"{k}={v}" for k, v in e.get("limits", {}).items())
+            print(f"{e['name']}\t{e['role']}\t{when}\t{extra}".rstrip())
+    elif not store.revoke(args.name):
+        sys.exit(f"NAME: no token named {args.name!r}")
 
 
 def cmd_convergence(args) -> None:
@@ -245,6 +275,23 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--log-level", default="info")
     sv.set_defaults(func=cmd_serve)
 
+    tk = sub.add_parser("token", help="API tokens: add, list, revoke (auth is on once one exists)")
+    tk_sub = tk.add_subparsers(dest="action", required=True)
+    ta = tk_sub.add_parser("add", help="make a token for NAME (replacing its old one); prints it")
+    ta.add_argument("name")
+    ta.add_argument("--role", choices=["student", "staff"], required=True)
+    ta.add_argument("--max-active-jobs", type=int, help="this token's own quota (default: setting)")
+    ta.add_argument("--max-pixel-samples", type=int)
+    ta.add_argument("--core-seconds-per-day", type=float)
+    ta.add_argument("--requests-per-s", type=float)
+    tl = tk_sub.add_parser("list", help="names, roles, dates (never the tokens)")
+    tr = tk_sub.add_parser("revoke", help="remove NAME's token")
+    tr.add_argument("name")
+    for t in (ta, tl, tr):
+        t.add_argument("--data-dir", default=None, help="the service's data dir "
+                       "(default PAINTFARM_DATA_DIR or ./paintfarm-data)")
+        t.set_defaults(func=cmd_token)
+
     sb = sub.add_parser("submit", help="submit a scene to a running service")
     sb.add_argument("scene", nargs="?", default=None)
     sb.add_argument("--server", default="http://127.0.0.1:8000")
@@ -256,6 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     sb.add_argument("--tile-size", type=int, dest="tile_size")
     sb.add_argument("--name")
     sb.add_argument("--quiet", action="store_true")
+    sb.add_argument("--token", default=os.environ.get("PAINTFARM_TOKEN"),
+                    help="API token (default: $PAINTFARM_TOKEN)")
     sb.set_defaults(func=cmd_submit)
     return p
 

@@ -28,7 +28,28 @@ class Settings(BaseModel):
     max_spp: int = 1 << 20
     max_objects: int = 10_000
     max_body_bytes: int = 4 << 20
+    #: An oversized body is read and dropped up to this many bytes before the 413, so clients
+    #: that send the whole body before reading get the answer; beyond it the connection closes.
+    max_drain_bytes: int = 64 << 20
     max_tile_size: int = 1024
+
+    # Quotas of a student token (staff have none); `paintfarm token add` can set a token's own.
+    #: Jobs queued or running at once (429 beyond).
+    student_max_active_jobs: int = Field(4, ge=1)
+    #: width x height x spp of one job (422 beyond: asking again cannot help).
+    student_max_pixel_samples: int = Field(512 * 512 * 1024, ge=1)
+    #: Render time (the tiles' own core-seconds) of the jobs a student created in the last 24 h.
+    student_core_seconds_per_day: float = Field(4 * 3600.0, gt=0)
+    #: Requests per second a student token may make on average, and the burst above it.
+    student_requests_per_s: float = Field(20.0, gt=0)
+    student_request_burst: int = Field(60, ge=1)
+
+    #: GET /jobs pages: items per page unless ?limit= says, and the most ?limit= may ask.
+    page_limit_default: int = Field(50, ge=1)
+    page_limit_max: int = Field(500, ge=1)
+    #: Niceness of local worker processes: renders yield the CPU to the API, so requests are
+    #: answered promptly while the workers saturate the cores (0 keeps the service's priority).
+    worker_nice: int = Field(10, ge=0, le=19)
 
     #: Progressive passes: the first has this many spp (a fast preview), each next one grows by
     #: pass_growth up to pass_max_spp.

@@ -1,10 +1,20 @@
-"""FastAPI dependencies: the job manager and the settings, from the app's state."""
+"""FastAPI dependencies: the job manager, the settings, the caller, a page of a list.
+
+    caller: CallerDep   -> Caller(name, role): who calls (anonymous staff while no tokens exist);
+                           401 / 429 are raised before the route runs
+    page: PageDep       -> Page(limit, cursor): page.respond(items, key, to_json)
+"""
 from typing import Annotated
 
 from fastapi import Depends, Request
 
+from .auth import Caller, CallerDep, Role, get_caller
 from .config import Settings
 from .jobs import JobManager
+from .pagination import Page, PageDep
+
+__all__ = ["Caller", "CallerDep", "Manager", "Page", "PageDep", "Role", "SettingsDep",
+           "get_caller", "get_manager", "get_settings"]
 
 
 def get_manager(request: Request) -> JobManager:

@@ -1,33 +1,96 @@
 """Error responses: every 4xx names the field and the rule, and the service never 5xxs on input.
 
-Shape: {"detail": [{"field": "scene.objects[0].radius", "rule": "must be > 0"}, ...],
-        "errors": ["scene.objects[0].radius: must be > 0", ...]}
+Shape (service.schemas.ErrorBody, the schema of every 4xx in the OpenAPI document):
+    {"detail": [{"field": "scene.objects[0].radius", "rule": "must be > 0"}, ...],
+     "errors": ["scene.objects[0].radius: must be > 0", ...]}
+
+Routes raise ApiError (or HTTPException with a list of "field: rule" lines); Starlette's own
+answers (an unknown path, a method a path does not have) get the same shape.
 """
 from __future__ import annotations
 
-from fastapi import FastAPI, Request
+import re
+
+from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from tracer import error_path as scene_path
 
+from .schemas import ErrorBody
 
-def problem(status: int, lines: list[str]) -> JSONResponse:
+#: What each error status means here, for the OpenAPI document.
+DESCRIPTIONS = {
+    400: "The request is malformed (its parameters contradict each other)",
+    401: "No token, or a token the service does not know (Authorization: Bearer <token>)",
+    404: "No such job (or it belongs to someone else)",
+    405: "The path does not have this method (the Allow header lists those it has)",
+    409: "The job is not in a state that allows this",
+    413: "The body exceeds the limit (setting PAINTFARM_MAX_BODY_BYTES)",
+    422: "Invalid input: each error names the field and the rule",
+    429: "Over a quota or the rate limit: the error names it, Retry-After says when to retry",
+}
+
+
+class ApiError(HTTPException):
+    """An error answer: status, "field: rule" lines, optional headers."""
+
+    def __init__(self, status: int, *lines: str, headers: dict | None = None):
+        super().__init__(status, list(lines), headers=headers)
+
+
+def error_responses(*codes: int) -> dict:
+    """OpenAPI `responses` entries declaring these statuses with the error shape."""
+    out = {}
+    for code in codes:
+        # Named content, not `model`: FastAPI would file a model under the route's own media
+        # type (image/png for an image route). create_app adds ErrorBody to the components.
+        entry = {"description": DESCRIPTIONS[code], "content": {"application/json": {
+            "schema": {"$ref": "#/components/schemas/ErrorBody"}}}}
+        if code == 429:
+            entry["headers"] = {"Retry-After": {"description": "seconds to wait",
+                                                "schema": {"type": "integer"}}}
+        out[code] = entry
+    return out
+
+
+def openapi_components() -> dict:
+    """ErrorBody and its parts, for the document's components."""
+    schema = ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}")
+    return {"ErrorBody": {k: v for k, v in schema.items() if k != "$defs"}, **schema["$defs"]}
+
+
+def body(lines: list[str]) -> dict:
     detail = []
     for line in lines:
         fld, _, rule = line.partition(": ")
         detail.append({"field": fld, "rule": rule})
-    return JSONResponse(status_code=status, content={"detail": detail, "errors": lines})
+    return {"detail": detail, "errors": lines}
+
+
+def problem(status: int, lines: list[str], headers: dict | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status, content=body(lines), headers=headers)
 
 
 def _field(loc) -> str:
     loc = tuple(loc)
-    if loc and loc[0] in ("body", "query", "path"):
+    if loc and loc[0] in ("body", "query", "path", "header", "cookie"):
         where, loc = loc[0], loc[1:]
         if where != "body" and loc:
             return f"{where}.{scene_path(loc)}"
     return scene_path(loc) or "body"
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Every method the document gives this path: Starlette's own 405 names only the first
+    route that matched the path, and /jobs/{id} has GET and DELETE routes."""
+    table = getattr(request.app.state, "allowed_methods", None)
+    if table is None:
+        table = [(re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(path)) + "$"),
+                  sorted(m.upper() for m in ops)) for path, ops in request.app.openapi()["paths"].items()]
+        request.app.state.allowed_methods = table
+    return next((methods for pattern, methods in table if pattern.match(request.url.path)), [])
 
 
 def install(app: FastAPI) -> None:
@@ -48,17 +111,15 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
+        headers = dict(getattr(exc, "headers", None) or {})
         if isinstance(exc.detail, list):
-            return problem(exc.status_code, exc.detail)
-        return JSONResponse(status_code=exc.status_code, content={"detail": exc.detail,
-                                                                  "errors": [str(exc.detail)]},
-                            headers=getattr(exc, "headers", None))
-
-    @app.middleware("http")
-    async def _body_limit(request: Request, call_next):
-        limit = request.app.state.settings.max_body_bytes
-        length = request.headers.get("content-length")
-        if length is not None and length.isdigit() and int(length) > limit:
-            return problem(413, [f"body: {length} bytes exceeds the limit of {limit} bytes "
-                                 f"(setting PAINTFARM_MAX_BODY_BYTES)"])
-        return await call_next(request)
+            lines = exc.detail
+        elif exc.status_code == 404:
+            lines = [f"path: no route {request.url.path}"]
+        elif exc.status_code == 405:
+            allowed = _allowed_methods(request)
+            headers["Allow"] = ", ".join(allowed)
+            lines = [f"method: {request.method} is not allowed here (allowed: {', '.join(allowed)})"]
+        else:
+            lines = [f"request: {exc.detail}"]
+        return problem(exc.status_code, lines, headers or None)

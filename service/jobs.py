@@ -7,39 +7,24 @@ persisted: a killed service resumes each unfinished job from its last pass.
 """
 from __future__ import annotations
 
+import asyncio
 import math
 import threading
 import time
 import traceback
 import uuid
 from dataclasses import dataclass, field
-from enum import Enum
 
 from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     pass_schedule, tile_grid, warm_up)
 from workers.passes import run_passes
 
 from .config import Settings
+from .records import ACTIVE, FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
 from .store import Store
 
-
-class JobStatus(str, Enum):
-    queued = "queued"
-    running = "running"
-    done = "done"
-    failed = "failed"
-    canceled = "canceled"
-
-
-FINISHED = {JobStatus.done, JobStatus.failed, JobStatus.canceled}
-
-
-class StopReason(str, Enum):
-    spp = "spp"                    # reached the requested samples per pixel
-    target_error = "target_error"  # the estimated relMSE fell to the target
-    time_limit = "time_limit"      # the render time limit was reached
-    canceled = "canceled"
-    failed = "failed"
+__all__ = ["ACTIVE", "FINISHED", "Job", "JobConflict", "JobManager", "JobNotFound", "JobStatus",
+           "StopReason", "eta_seconds"]
 
 
 class JobNotFound(KeyError):
@@ -52,7 +37,7 @@ class JobConflict(RuntimeError):
 
 @dataclass
 class Job:
-    record: dict
+    record: JobRecord
     scene: Scene
     cancel: threading.Event = field(default_factory=threading.Event)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -64,18 +49,25 @@ class Job:
     film_version: int = 0     # bumps when a pass lands in the film
     image_cache: dict = field(default_factory=dict)
     updated: threading.Condition = field(default_factory=threading.Condition)
+    #: (event loop, future) of async watchers (event streams), woken at the next change.
+    waiters: list = field(default_factory=list)
 
     @property
     def id(self) -> str:
-        return self.record["id"]
+        return self.record.id
 
     @property
     def status(self) -> JobStatus:
-        return JobStatus(self.record["status"])
+        return self.record.status
 
 
 def _now() -> float:
     return time.time()
+
+
+def _wake(future: asyncio.Future) -> None:
+    if not future.done():
+        future.set_result(None)
 
 
 class JobManager:
@@ -104,49 +96,46 @@ class JobManager:
             except Exception:  # a cache that cannot be written only costs speed later
                 pass
 
-    def _restore(self, record: dict) -> None:
+    def _restore(self, record: JobRecord) -> None:
         """Bring back a persisted job; an unfinished one resumes from its last persisted pass. A
         job whose files cannot be read fails alone: the service still starts."""
         try:
-            job = Job(record, Scene.model_validate(record["scene"]))
+            job = Job(record, Scene.model_validate(record.scene))
         except Exception as err:
-            record.update(status=JobStatus.failed.value, stop_reason=StopReason.failed.value,
-                          error=f"cannot restore the job's scene: {err}")
+            record.status, record.stop_reason = JobStatus.failed, StopReason.failed
+            record.error = f"cannot restore the job's scene: {err}"
             job = Job(record, Scene())
-        if record["status"] in (JobStatus.queued, JobStatus.running):
-            record["status"] = JobStatus.queued.value
+        if record.status in ACTIVE:
+            record.status = JobStatus.queued
         path = self.store.film_path(job.id)
         if path.exists():
             try:
                 job.film = Film.load(path)
                 # The film is written before the record: where they differ, the film is right.
-                record.update(spp_done=job.film.spp_done, passes_done=job.film.passes_done)
+                record.spp_done, record.passes_done = job.film.spp_done, job.film.passes_done
             except Exception as err:
                 job.film = None
-                if record["status"] == JobStatus.queued.value:
+                if record.status == JobStatus.queued:
                     # Start over rather than continue from sums that cannot be read.
-                    record.update(spp_done=0, passes_done=0, convergence=[], elapsed_s=0.0,
-                                  warnings=[*record["warnings"], f"film unreadable ({err}); "
-                                            "rendering again from the first pass"])
+                    record.spp_done = record.passes_done = 0
+                    record.convergence, record.elapsed_s = [], 0.0
+                    record.warnings = [*record.warnings, f"film unreadable ({err}); "
+                                       "rendering again from the first pass"]
         self._jobs[job.id] = job
 
     # --- API ------------------------------------------------------------------------------------
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
-               time_limit_s: float | None, target_error: float | None, warnings: list[str]) -> Job:
-        compiled_spp = scene.render.spp
-        job_id = uuid.uuid4().hex[:16]
+               time_limit_s: float | None, target_error: float | None, warnings: list[str], *,
+               owner: str | None = None) -> Job:
+        spp = scene.render.spp
         now = _now()
-        record = {
-            "id": job_id, "name": name or scene.name, "status": JobStatus.queued.value,
-            "priority": priority, "created_at": now, "started_at": None, "finished_at": None,
-            "updated_at": now, "scene": scene.model_dump(mode="json"),
-            "tile_size": tile_size or self.settings.default_tile_size,
-            "time_limit_s": time_limit_s, "target_error": target_error,
-            "spp_target": compiled_spp, "spp_done": 0, "passes_done": 0,
-            "passes_total": len(self._schedule(compiled_spp)), "elapsed_s": 0.0, "samples": 0,
-            "rays": 0, "invalid_samples": 0, "invalid_sample_records": [], "error": None,
-            "stop_reason": None, "warnings": warnings, "convergence": [], "image_at": None,
-        }
+        record = JobRecord(
+            id=uuid.uuid4().hex[:16], name=name or scene.name, owner=owner, priority=priority,
+            created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
+            tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
+            target_error=target_error, spp_target=spp, passes_total=len(self._schedule(spp)),
+            warnings=warnings)
+        job_id = record.id
         job = Job(record, scene)
         with self._lock:
             self._jobs[job_id] = job
@@ -187,18 +176,35 @@ class JobManager:
         """(file bytes, ETag, Last-Modified time) of the job's current image."""
         job = self.get(job_id)
         with job.lock:
-            if job.film is None or job.record["passes_done"] == 0:
+            if job.film is None or job.record.passes_done == 0:
                 raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
             key = (job.film_version, fmt, exposure)
             if key not in job.image_cache:
                 job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
-            return job.image_cache[key], etag, job.record["image_at"]
+            return job.image_cache[key], etag, job.record.image_at
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
         with job.updated:
             job.updated.wait_for(lambda: job.version != version, timeout=timeout)
             return job.version
+
+    async def changed(self, job: Job, version: int, timeout: float) -> int:
+        """The job's version once it differs from version, or after timeout: without holding a
+        thread, so a hundred event streams cost no more than idle coroutines."""
+        loop = asyncio.get_running_loop()
+        waiter = (loop, loop.create_future())
+        with job.updated:
+            if job.version != version:
+                return job.version
+            job.waiters.append(waiter)
+        try:
+            await asyncio.wait({waiter[1]}, timeout=timeout)
+        finally:
+            with job.updated:
+                if waiter in job.waiters:
+                    job.waiters.remove(waiter)
+        return job.version
 
     def shutdown(self) -> None:
         self._stopping.set()
@@ -222,25 +228,31 @@ class JobManager:
                 self._threads = {k: t for k, t in self._threads.items() if t.is_alive()}
                 free = self.settings.max_running_jobs - len(self._threads)
                 queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
-                                key=lambda j: (-j.record["priority"], j.record["created_at"]))
+                                key=lambda j: (-j.record.priority, j.record.created_at))
                 for job in queued[:max(free, 0)]:
-                    job.record["status"] = JobStatus.running.value
+                    job.record.status = JobStatus.running
                     t = threading.Thread(target=self._run, args=(job,), name=f"job-{job.id}",
                                          daemon=True)
                     self._threads[job.id] = t
                     t.start()
 
     def _changed(self, job: Job, persist: bool = False) -> None:
-        job.record["updated_at"] = _now()
+        job.record.updated_at = _now()
         if persist:
             self.store.save(job.record)
         with job.updated:
             job.version += 1
             job.updated.notify_all()
+            waiters, job.waiters = job.waiters, []
+        for loop, future in waiters:
+            try:
+                loop.call_soon_threadsafe(_wake, future)
+            except RuntimeError:  # that loop is closed: its stream is gone
+                pass
 
     def _finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
-        job.record.update(status=status.value, stop_reason=reason.value, error=error,
-                          finished_at=_now())
+        rec = job.record
+        rec.status, rec.stop_reason, rec.error, rec.finished_at = status, reason, error, _now()
         self._changed(job, persist=True)
 
     def _next_fairness(self) -> int:
@@ -256,7 +268,7 @@ class JobManager:
             warm_up(compiled)  # compile here once, so workers load the kernel from the disk cache
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
-            rec["started_at"] = rec["started_at"] or _now()
+            rec.started_at = rec.started_at or _now()
             self._changed(job, persist=True)
             self._render_passes(job, compiled)
         except Exception as err:  # a job fails alone; the service goes on
@@ -267,16 +279,16 @@ class JobManager:
     def _render_passes(self, job: Job, compiled) -> None:
         """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
         rec = job.record
-        schedule = self._schedule(rec["spp_target"])
-        job.film.spp_done, job.film.passes_done = rec["spp_done"], rec["passes_done"]
-        opened = [rec["passes_done"]]
+        schedule = self._schedule(rec.spp_target)
+        job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
+        opened = [rec.passes_done]
 
         def next_pass_spp(done: int) -> int:
-            if done >= rec["spp_target"]:
+            if done >= rec.spp_target:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
             opened[0] += 1
-            return self._fit_time_limit(rec, min(n, rec["spp_target"] - done))
+            return self._fit_time_limit(rec, min(n, rec.spp_target - done))
 
         def land(results, n: int, seconds: float) -> bool:
             self._land_pass(job, results, n, seconds)
@@ -291,9 +303,10 @@ class JobManager:
                 self._changed(job)  # wakes event streams only when a tile came back
 
         canceled = run_passes(
-            self.backend, compiled, tile_grid(compiled.width, compiled.height, rec["tile_size"]),
+            self.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
             job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
-            priority=rec["priority"], fairness=self._next_fairness, job_id=job.id)
+            priority=rec.priority, fairness=self._next_fairness, job_id=job.id,
+            share=rec.owner or "")
         if canceled:
             if not self._stopping.is_set():
                 self._finish(job, JobStatus.canceled, StopReason.canceled)
@@ -308,44 +321,49 @@ class JobManager:
             film = job.film
             for r in results:
                 film.store(r)
-            film.spp_done, film.passes_done = rec["spp_done"] + n, rec["passes_done"] + 1
+            core_seconds = 0.0
+            for r in results:
+                film.store(r)
+                core_seconds += r.seconds
+            film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
             film.save(self.store.film_path(job.id))
             job.film_version += 1
-            rec.update(spp_done=film.spp_done, passes_done=film.passes_done,
-                       elapsed_s=rec["elapsed_s"] + seconds, samples=film.samples,
-                       rays=film.rays, invalid_samples=film.invalid,
-                       invalid_sample_records=[list(s) for s in film.invalid_samples],
-                       image_at=_now())
+            rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
+            rec.elapsed_s += seconds
+            rec.core_seconds += core_seconds
+            rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
+            rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
+            rec.image_at = _now()
             rel = film.estimated_relmse(independent)
             finite = math.isfinite(rel)
-            rec["convergence"].append({
-                "elapsed_s": round(rec["elapsed_s"], 4), "spp": rec["spp_done"],
-                "relmse": rel if finite else None,
-                "rmse": film.estimated_rmse(independent) if finite else None})
-        remaining = self._schedule(rec["spp_target"])[rec["passes_done"]:]
-        rec["passes_total"] = rec["passes_done"] + (len(remaining) if rec["spp_done"] < rec["spp_target"] else 0)
+            rec.convergence.append(ConvergencePoint(
+                elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
+                relmse=rel if finite else None,
+                rmse=film.estimated_rmse(independent) if finite else None))
+        remaining = self._schedule(rec.spp_target)[rec.passes_done:]
+        rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
         self._changed(job, persist=True)
 
     @staticmethod
-    def _fit_time_limit(rec: dict, n: int) -> int:
+    def _fit_time_limit(rec: JobRecord, n: int) -> int:
         """Shrink the next pass so it ends near the time limit (the image does not depend on how
         samples are split into passes, so this costs nothing in determinism)."""
-        limit = rec["time_limit_s"]
-        if not limit or rec["elapsed_s"] <= 0 or rec["spp_done"] == 0:
+        limit = rec.time_limit_s
+        if not limit or rec.elapsed_s <= 0 or rec.spp_done == 0:
             return n
-        spp_per_s = rec["spp_done"] / rec["elapsed_s"]
-        return max(1, min(n, int((limit - rec["elapsed_s"]) * spp_per_s)))
+        spp_per_s = rec.spp_done / rec.elapsed_s
+        return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
 
     @staticmethod
-    def _stop_rule(rec: dict) -> StopReason | None:
-        if rec["spp_done"] >= rec["spp_target"]:
+    def _stop_rule(rec: JobRecord) -> StopReason | None:
+        if rec.spp_done >= rec.spp_target:
             return StopReason.spp
-        target = rec["target_error"]
-        last = rec["convergence"][-1]["relmse"] if rec["convergence"] else None
+        target = rec.target_error
+        last = rec.convergence[-1].relmse if rec.convergence else None
         if target is not None and last is not None and last <= target:
             return StopReason.target_error
-        if rec["time_limit_s"] and rec["elapsed_s"] >= rec["time_limit_s"]:
+        if rec.time_limit_s and rec.elapsed_s >= rec.time_limit_s:
             return StopReason.time_limit
         return None
 
@@ -356,13 +374,13 @@ def eta_seconds(job: Job) -> float | None:
     rec = job.record
     if job.status in FINISHED:
         return 0.0
-    if rec["spp_done"] == 0 or rec["elapsed_s"] <= 0:
+    if rec.spp_done == 0 or rec.elapsed_s <= 0:
         return None
-    rate = rec["spp_done"] / rec["elapsed_s"]
-    etas = [(rec["spp_target"] - rec["spp_done"]) / rate]
-    last = rec["convergence"][-1]["relmse"] if rec["convergence"] else None
-    if rec["target_error"] and last:
-        etas.append(max(0.0, rec["spp_done"] * (last / rec["target_error"] - 1.0)) / rate)
-    if rec["time_limit_s"]:
-        etas.append(max(0.0, rec["time_limit_s"] - rec["elapsed_s"]))
+    rate = rec.spp_done / rec.elapsed_s
+    etas = [(rec.spp_target - rec.spp_done) / rate]
+    last = rec.convergence[-1].relmse if rec.convergence else None
+    if rec.target_error and last:
+        etas.append(max(0.0, rec.spp_done * (last / rec.target_error - 1.0)) / rate)
+    if rec.time_limit_s:
+        etas.append(max(0.0, rec.time_limit_s - rec.elapsed_s))
     return min(etas)

@@ -3,14 +3,21 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema
+
+from .records import ConvergencePoint, JobStatus, StopReason
 
 
 class JobCreate(BaseModel):
     """POST /jobs body. The scene is validated by the tracer's scene format (tracer.scene)."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    scene: dict[str, Any]
+    # Typed in the document (the Scene schema), checked by the tracer's own parser, whose
+    # errors name scene fields the way the CLI names them.
+    scene: Annotated[dict[str, Any], WithJsonSchema({"allOf": [{"$ref": "#/components/schemas/Scene"}]})] = \
+        Field(description="the scene (schema also at GET /scene.schema.json)")
     tile_size: int | None = Field(None, ge=1, description="tile edge in pixels (default: setting)")
     priority: int = Field(0, ge=-100, le=100, description="higher runs first")
     time_limit_s: float | None = Field(None, gt=0, description="stop after this much render time")
@@ -28,17 +35,12 @@ class Progress(BaseModel):
     fraction: float = Field(ge=0, le=1)
 
 
-class ConvergencePoint(BaseModel):
-    elapsed_s: float
-    spp: int
-    relmse: float | None
-    rmse: float | None
-
-
-class JobView(BaseModel):
+class JobSummary(BaseModel):
+    """A job as GET /jobs lists it: everything but the convergence curve."""
     id: str
     name: str
-    status: str = Field(description="queued | running | done | failed | canceled")
+    status: JobStatus
+    owner: str | None = Field(description="token name of the submitter (null without tokens)")
     priority: int
     progress: Progress
     elapsed_s: float
@@ -48,9 +50,8 @@ class JobView(BaseModel):
     invalid_samples: int
     invalid_sample_records: list[list[int]] = Field(description="(x, y, sample) of the first few")
     error: str | None
-    stop_reason: str | None
+    stop_reason: StopReason | None
     warnings: list[str]
-    convergence: list[ConvergencePoint]
     tile_size: int
     time_limit_s: float | None
     target_error: float | None
@@ -61,6 +62,22 @@ class JobView(BaseModel):
     links: dict[str, str]
 
 
+class JobView(JobSummary):
+    """A job with its convergence curve (GET /jobs/{id}, the POST answer, the SSE events)."""
+    convergence: list[ConvergencePoint]
+
+
+class FieldError(BaseModel):
+    field: str = Field(description="where: body, scene.objects[3].radius, query.limit, ...")
+    rule: str = Field(description="what was broken, e.g. must be > 0")
+
+
+class ErrorBody(BaseModel):
+    """Every 4xx answer of the service."""
+    detail: list[FieldError]
+    errors: list[str] = Field(description="the same as \"field: rule\" lines")
+
+
 class Health(BaseModel):
     status: str
     backend: str
@@ -68,3 +85,4 @@ class Health(BaseModel):
     worker_pids: list[int]
     worker_restarts: int = Field(description="worker processes replaced after dying")
     jobs: dict[str, int]
+    auth: bool = Field(description="whether requests need a token")

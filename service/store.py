@@ -1,15 +1,20 @@
 """Persistence: SQLite for job records, files for films. The only module with SQL.
 
-A job record is a JSON document keyed by id (plus the columns the list filters on); the film
-of a job is jobs/<id>/film.npz, written atomically after every pass.
+A job record (service.records.JobRecord) is stored as its JSON keyed by id (plus the columns
+the list filters on); the film of a job is jobs/<id>/film.npz, written atomically after every
+pass.
 """
 from __future__ import annotations
 
-import json
 import shutil
 import sqlite3
+import sys
 import threading
 from pathlib import Path
+
+from pydantic import ValidationError
+
+from .records import JobRecord
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -39,17 +44,26 @@ class Store:
     def film_path(self, job_id: str) -> Path:
         return self.job_dir(job_id) / "film.npz"
 
-    def save(self, record: dict) -> None:
+    def save(self, record: JobRecord) -> None:
+        text = record.model_dump_json()
         with self._lock:
             self._db.execute(
                 "INSERT INTO jobs (id, status, created_at, record) VALUES (?, ?, ?, ?) "
                 "ON CONFLICT(id) DO UPDATE SET status = excluded.status, record = excluded.record",
-                (record["id"], record["status"], record["created_at"], json.dumps(record)))
+                (record.id, record.status.value, record.created_at, text))
 
-    def load_all(self) -> list[dict]:
+    def load_all(self) -> list[JobRecord]:
+        """Every readable record, oldest first; a record that cannot be read is left out (and
+        named on stderr) so that one damaged row does not stop the service."""
         with self._lock:
-            rows = self._db.execute("SELECT record FROM jobs ORDER BY created_at").fetchall()
-        return [json.loads(r[0]) for r in rows]
+            rows = self._db.execute("SELECT id, record FROM jobs ORDER BY created_at").fetchall()
+        out = []
+        for job_id, text in rows:
+            try:
+                out.append(JobRecord.model_validate_json(text))
+            except ValidationError as err:
+                print(f"paintfarm: job {job_id}: record unreadable, left out: {err}", file=sys.stderr)
+        return out
 
     def delete(self, job_id: str) -> None:
         with self._lock:

@@ -1,38 +1,45 @@
-"""Job records -> the public JobView."""
+"""Job records -> the public JobSummary (lists) and JobView (one job)."""
 from __future__ import annotations
 
-from .jobs import FINISHED, Job, eta_seconds
-from .schemas import JobView, Progress
+from .jobs import FINISHED, Job, JobStatus, StopReason, eta_seconds
+from .schemas import JobSummary, JobView, Progress
 
 
-def job_view(job: Job) -> JobView:
+def _fields(job: Job) -> dict:
     rec = job.record
     pixels = job.scene.render.width * job.scene.render.height
-    running = job.status.value == "running"
+    running = job.status == JobStatus.running
     tiles_done = job.tiles_done if running else 0
     tiles_total = job.tiles_total if running else 0
-    spp_target = rec["spp_target"]
-    fraction = 1.0 if job.status in FINISHED and rec["stop_reason"] != "canceled" and \
-        rec["stop_reason"] != "failed" else rec["spp_done"] / spp_target
-    if running and tiles_total and rec["spp_done"] < spp_target:
+    spp_target = rec.spp_target
+    fraction = 1.0 if job.status in FINISHED and rec.stop_reason not in \
+        (StopReason.canceled, StopReason.failed) else rec.spp_done / spp_target
+    if running and tiles_total and rec.spp_done < spp_target:
         fraction += (tiles_done / tiles_total) * job.pass_spp / spp_target
-    elapsed = rec["elapsed_s"]
-    base = f"/jobs/{rec['id']}"
-    return JobView(
-        id=rec["id"], name=rec["name"], status=rec["status"], priority=rec["priority"],
-        progress=Progress(passes_done=rec["passes_done"], passes_total=rec["passes_total"],
-                          spp_done=rec["spp_done"], spp_target=spp_target, tiles_done=tiles_done,
+    elapsed = rec.elapsed_s
+    base = f"/jobs/{rec.id}"
+    return dict(
+        id=rec.id, name=rec.name, status=rec.status, owner=rec.owner, priority=rec.priority,
+        progress=Progress(passes_done=rec.passes_done, passes_total=rec.passes_total,
+                          spp_done=rec.spp_done, spp_target=spp_target, tiles_done=tiles_done,
                           tiles_total=tiles_total, fraction=min(1.0, fraction)),
         elapsed_s=round(elapsed, 4), eta_s=eta_seconds(job),
-        samples_per_s=rec["spp_done"] * pixels / elapsed if elapsed > 0 else None,
-        rays_per_s=rec["rays"] / elapsed if elapsed > 0 else None,
-        invalid_samples=rec["invalid_samples"],
-        invalid_sample_records=rec["invalid_sample_records"], error=rec["error"],
-        stop_reason=rec["stop_reason"], warnings=rec["warnings"], convergence=rec["convergence"],
-        tile_size=rec["tile_size"], time_limit_s=rec["time_limit_s"], target_error=rec["target_error"],
-        created_at=rec["created_at"], started_at=rec["started_at"], finished_at=rec["finished_at"],
-        updated_at=rec["updated_at"],
+        samples_per_s=rec.spp_done * pixels / elapsed if elapsed > 0 else None,
+        rays_per_s=rec.rays / elapsed if elapsed > 0 else None,
+        invalid_samples=rec.invalid_samples,
+        invalid_sample_records=rec.invalid_sample_records, error=rec.error,
+        stop_reason=rec.stop_reason, warnings=rec.warnings,
+        tile_size=rec.tile_size, time_limit_s=rec.time_limit_s, target_error=rec.target_error,
+        created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,
+        updated_at=rec.updated_at,
         links={"self": base, "image_exr": f"{base}/image.exr", "image_png": f"{base}/image.png",
                "events": f"{base}/events", "convergence_csv": f"{base}/convergence.csv",
                "convergence_json": f"{base}/convergence.json"})
 
+
+def job_summary(job: Job) -> JobSummary:
+    return JobSummary(**_fields(job))
+
+
+def job_view(job: Job) -> JobView:
+    return JobView(**_fields(job), convergence=list(job.record.convergence))

@@ -34,9 +34,11 @@ class DaskPool:
     def pids(self) -> list[int]:
         return sorted(self.client.run(__import__("os").getpid).values())
 
-    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
+    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0, share: str = "") -> Future:
         # Dask runs higher priority numbers first: rank by priority, then by fairness (lower
-        # first), as the local pool does.
+        # first), as the local pool does. Its priorities are fixed at submission and the
+        # scheduler does not say when a task starts, so the owners' fair share (share) is the
+        # local pool's alone; here tasks of all owners interleave by submission order.
         dask_future = self.client.submit(run_tile_task, task, pure=False,
                                          priority=priority * FAIRNESS_SPAN - fairness)
         out: Future = Future()

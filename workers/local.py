@@ -5,20 +5,27 @@ pool notices a dead worker (its process sentinel fires), starts a replacement, a
 tile the dead one held again, up to max_attempts times; a tile that kills workers that often
 fails alone with WorkerCrashed naming it, and the pool and every other task go on.
 
-Ordering: a heap keyed by (-priority, fairness, sequence). Callers give each job's tasks an
-increasing fairness number (its own count of tasks submitted), so tasks of equal priority from
-different jobs interleave and no job starves behind a big one.
+Ordering: a heap keyed by (-priority, share tag, fairness, sequence). The share tag gives each
+owner (the `share` a task is submitted under) an equal part of the pool, measured in work
+(workers.fairshare); within an owner, callers give each job's tasks an increasing fairness
+number, so tasks of equal priority from different jobs interleave and no job starves behind a
+big one.
+
+Worker processes run at a lower CPU priority (nice) than the process that owns the pool, so an
+API in that process answers promptly while the workers saturate the cores.
 """
 from __future__ import annotations
 
 import heapq
 import itertools
 import multiprocessing as mp
+import os
 import threading
 import traceback
 from concurrent.futures import Future
 from multiprocessing.connection import wait
 
+from .fairshare import FairShare
 from .task import TileTask, run_tile_task
 
 #: A tile is tried on this many worker processes before its job is failed.
@@ -33,7 +40,12 @@ class TaskFailed(RuntimeError):
     """The task raised an exception in the worker; the message holds its traceback."""
 
 
-def _worker_main(conn) -> None:
+def _worker_main(conn, nice: int = 0) -> None:
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # not permitted here: run at the same priority
+            pass
     while True:
         try:
             task = conn.recv()
@@ -48,18 +60,20 @@ def _worker_main(conn) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, nice: int = 0):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.process = ctx.Process(target=_worker_main, args=(child, nice), daemon=True)
         self.process.start()
         child.close()
         self.job = None  # (future, task, attempts) while busy
 
 
 class LocalPool:
-    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS):
+    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS, nice: int = 0):
         if workers < 1:
             raise ValueError("workers: must be >= 1")
+        self._nice = nice
+        self._share = FairShare()
         self._ctx = mp.get_context("spawn")  # no fork of a threaded server process
         self._max_attempts = max_attempts
         self._lock = threading.Lock()
@@ -67,7 +81,7 @@ class LocalPool:
         self._seq = itertools.count()
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
         self._closed = False
-        self._workers = [_Worker(self._ctx) for _ in range(workers)]
+        self._workers = [_Worker(self._ctx, nice) for _ in range(workers)]
         self.crashes = 0
         self._thread = threading.Thread(target=self._supervise, name="pool-supervisor", daemon=True)
         self._thread.start()
@@ -82,12 +96,15 @@ class LocalPool:
     def pids(self) -> list[int]:
         return [w.process.pid for w in self._workers]
 
-    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0) -> Future:
+    def submit(self, task: TileTask, priority: int = 0, fairness: int = 0, share: str = "") -> Future:
+        """Queue a task; share names its owner for the fair share (one owner by default)."""
         future: Future = Future()
+        r = task.rect
+        tag = self._share.tag(share, r.w * r.h * task.sample_count)
         with self._lock:
             if self._closed:
                 raise RuntimeError("pool is shut down")
-            heapq.heappush(self._queue, ((-priority, fairness, next(self._seq)), future, task, 0))
+            heapq.heappush(self._queue, ((-priority, tag, fairness, next(self._seq)), future, task, 0))
         self._wake()
         return future
 
@@ -125,6 +142,7 @@ class LocalPool:
                     key, future, task, attempts = heapq.heappop(self._queue)
                     # A retried task's future is running already; a cancelled one is skipped.
                     if future.running() or future.set_running_or_notify_cancel():
+                        self._share.started(key[1])
                         w.job = (key, future, task, attempts)
                         w.conn.send(task)
                         break
@@ -147,7 +165,7 @@ class LocalPool:
         dead = self._workers[i]
         self.crashes += 1
         dead.conn.close()
-        self._workers[i] = _Worker(self._ctx)
+        self._workers[i] = _Worker(self._ctx, self._nice)
         if dead.job is None:
             return
         key, future, task, attempts = dead.job

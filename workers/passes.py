@@ -25,13 +25,15 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                cancel: threading.Event | None = None,
                progress: Callable[[int, int, int], None] | None = None,
                priority: int = 0, fairness: Callable[[], int] | None = None,
-               on_result: Callable[[TileResult], None] | None = None, job_id: str = "") -> bool:
+               on_result: Callable[[TileResult], None] | None = None, job_id: str = "",
+               share: str = "") -> bool:
     """Render passes continuing film (its sums after film.spp_done samples).
 
     next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
     pass opens, before the previous one has landed. land(results, spp, seconds) must put one
     whole pass into the film; True stops the render. progress(tiles_done, tiles_total, spp) is
     called as tiles of the oldest open pass come back, on_result(result) for every tile result.
+    share names the render's owner for the backend's fair share across owners.
     Returns True if cancel ended the render.
     """
     fairness = fairness or itertools.count().__next__
@@ -52,7 +54,7 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
 
     def submit(j: int, i: int, state) -> None:
         task = TileTask(scene, tiles[i], first_spp + sum(sizes[:j]), sizes[j], state, job_id)
-        futures[backend.submit(task, priority=priority, fairness=fairness())] = (j, i)
+        futures[backend.submit(task, priority=priority, fairness=fairness(), share=share)] = (j, i)
 
     if not open_pass():
         return False

@@ -6,18 +6,30 @@ import csv
 import io
 from typing import Annotated
 
-import anyio
-from fastapi import APIRouter, HTTPException, Query, Response
-from fastapi.responses import StreamingResponse
+from fastapi import APIRouter, Depends, Query, Response
+from pydantic import TypeAdapter
 
 from tracer import SceneError, compile_scene, parse_scene
 
+from .. import quotas
+from ..auth import Caller, CallerDep, get_caller
 from ..deps import Manager, SettingsDep
+from ..errors import ApiError, error_responses
 from ..jobs import FINISHED, JobConflict, JobNotFound, JobStatus
-from ..schemas import JobCreate, JobView
-from ..views import job_view
+from ..media import CSVResponse, EventStreamResponse, JSONBytes
+from ..pagination import PAGE_HEADERS, PageDep
+from ..records import ConvergencePoint
+from ..schemas import JobCreate, JobSummary, JobView
+from ..views import job_summary, job_view
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], dependencies=[Depends(get_caller)],
+                   responses=error_responses(401, 422, 429))
+_summaries = TypeAdapter(list[JobSummary])
+_curve = TypeAdapter(list[ConvergencePoint])
+#: Coalesce bursts of tile updates into one event at most this often (seconds).
+EVENT_INTERVAL_S = 0.05
+#: A comment line this often keeps proxies from closing an idle event stream (seconds).
+KEEP_ALIVE_S = 15.0
 
 
 def _limits(scene, settings) -> list[str]:
@@ -35,80 +47,117 @@ def _limits(scene, settings) -> list[str]:
     return out
 
 
-def _job(manager, job_id: str):
+def job_for(manager, job_id: str, caller: Caller):
+    """The job, if the caller may see it; another owner's job is a 404 too, so ids do not leak."""
     try:
-        return manager.get(job_id)
+        job = manager.get(job_id)
     except JobNotFound:
-        raise HTTPException(404, [f"path.id: no job {job_id!r}"]) from None
+        job = None
+    if job is None or not caller.may_see(job.record.owner):
+        raise ApiError(404, f"path.job_id: no job {job_id!r}")
+    return job
 
 
-@router.post("", status_code=202, response_model=JobView)
-def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, response: Response):
+def _json(model) -> JSONBytes:
+    return JSONBytes(model.model_dump_json())
+
+
+@router.post("", status_code=202, response_model=JobView,
+             responses={202: {"headers": {"Location": {"description": "the job's URL",
+                                                       "schema": {"type": "string"}}}},
+                        **error_responses(413, 422)})
+def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller: CallerDep):
+    """Submit a scene. Answers at once with the queued job; watch it at Location."""
     try:
         scene = parse_scene(body.scene)
     except SceneError as err:
-        raise HTTPException(422, [f"scene.{e}" if not e.startswith("(") else f"scene: {e}"
-                                  for e in err.errors]) from None
+        raise ApiError(422, *[f"scene.{e}" if not e.startswith("(") else f"scene: {e}"
+                              for e in err.errors]) from None
     over = _limits(scene, settings)
     if body.tile_size is not None and body.tile_size > settings.max_tile_size:
         over.append(f"tile_size: {body.tile_size} exceeds the limit of {settings.max_tile_size}")
     if over:
-        raise HTTPException(422, over)
+        raise ApiError(422, *over)
     warnings = list(compile_scene(scene).warnings)
-    job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
-                         body.target_error, warnings)
+    r = scene.render
+    with quotas.ADMISSION:
+        quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
+        job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
+                             body.target_error, warnings, owner=caller.name)
+    response = _json(job_view(job))
+    response.status_code = 202
     response.headers["Location"] = f"/jobs/{job.id}"
-    return job_view(job)
+    return response
 
 
-@router.get("", response_model=list[JobView])
-def list_jobs(manager: Manager, status: Annotated[JobStatus | None, Query()] = None):
-    return [job_view(j) for j in manager.list(status)]
+@router.get("", response_model=list[JobSummary],
+            responses={200: {"headers": PAGE_HEADERS}})
+async def list_jobs(manager: Manager, caller: CallerDep, page: PageDep,
+                    status: Annotated[JobStatus | None, Query()] = None,
+                    owner: Annotated[str | None, Query(max_length=100,
+                                                       description="token name")] = None):
+    """Jobs, newest first, without their convergence curves; a student sees only its own."""
+    jobs = [j for j in manager.list(status) if caller.may_see(j.record.owner)
+            and (owner is None or j.record.owner == owner)]
+    return page.respond(jobs, lambda j: (j.record.created_at, j.id),
+                        lambda page_jobs: _summaries.dump_json([job_summary(j) for j in page_jobs]))
 
 
-@router.get("/{job_id}", response_model=JobView)
-def get_job(job_id: str, manager: Manager):
-    return job_view(_job(manager, job_id))
+@router.get("/{job_id}", response_model=JobView, responses=error_responses(404))
+async def get_job(job_id: str, manager: Manager, caller: CallerDep):
+    return _json(job_view(job_for(manager, job_id, caller)))
 
 
-@router.post("/{job_id}/cancel", response_model=JobView)
-def cancel_job(job_id: str, manager: Manager):
-    _job(manager, job_id)
+@router.post("/{job_id}/cancel", response_model=JobView, responses=error_responses(404, 409))
+def cancel_job(job_id: str, manager: Manager, caller: CallerDep):
+    """Stop a queued or running job; it keeps the image it has."""
+    job_for(manager, job_id, caller)
     try:
-        return job_view(manager.cancel(job_id))
+        return _json(job_view(manager.cancel(job_id)))
     except JobConflict as err:
-        raise HTTPException(409, [f"status: {err}"]) from None
+        raise ApiError(409, f"status: {err}") from None
 
 
-@router.delete("/{job_id}", status_code=204)
-def delete_job(job_id: str, manager: Manager):
-    _job(manager, job_id)
+@router.delete("/{job_id}", status_code=204, response_class=Response,
+               responses=error_responses(404, 409))
+def delete_job(job_id: str, manager: Manager, caller: CallerDep):
+    """Remove a finished job and its files."""
+    job_for(manager, job_id, caller)
     try:
         manager.delete(job_id)
-    except JobConflict as err:
-        raise HTTPException(409, [f"status: {err}"]) from None
+    except (JobConflict, JobNotFound) as err:
+        raise ApiError(409, f"status: {err}") from None
     return Response(status_code=204)
 
 
-@router.get("/{job_id}/convergence.json")
-def convergence_json(job_id: str, manager: Manager):
-    return _job(manager, job_id).record["convergence"]
+@router.get("/{job_id}/convergence.json", response_model=list[ConvergencePoint],
+            responses=error_responses(404))
+async def convergence_json(job_id: str, manager: Manager, caller: CallerDep):
+    """The film's own error estimate after each pass."""
+    return JSONBytes(_curve.dump_json(list(job_for(manager, job_id, caller).record.convergence)))
 
 
-@router.get("/{job_id}/convergence.csv")
-def convergence_csv(job_id: str, manager: Manager):
+@router.get("/{job_id}/convergence.csv", response_class=CSVResponse,
+            responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}},
+                             "description": "elapsed_s,spp,relmse,rmse: one row per pass"},
+                       **error_responses(404)})
+async def convergence_csv(job_id: str, manager: Manager, caller: CallerDep):
     out = io.StringIO()
     w = csv.DictWriter(out, fieldnames=["elapsed_s", "spp", "relmse", "rmse"])
     w.writeheader()
-    w.writerows(_job(manager, job_id).record["convergence"])
-    return Response(out.getvalue(), media_type="text/csv")
+    w.writerows(p.model_dump() for p in job_for(manager, job_id, caller).record.convergence)
+    return CSVResponse(out.getvalue())
 
 
-@router.get("/{job_id}/events")
-async def job_events(job_id: str, manager: Manager):
+@router.get("/{job_id}/events", response_class=EventStreamResponse,
+            responses={200: {"content": {"text/event-stream": {"schema": {"type": "string"}}},
+                             "description": "`event: progress` with the JobView as data at "
+                                            "every change, `event: end` when finished"},
+                       **error_responses(404)})
+async def job_events(job_id: str, manager: Manager, caller: CallerDep):
     """Server-Sent Events: a `progress` event with the job view at every change, `end` when the
-    job is finished."""
-    job = _job(manager, job_id)
+    job is finished. Browsers' EventSource cannot send headers: pass ?token= instead."""
+    job = job_for(manager, job_id, caller)
 
     async def stream():
         version = -1
@@ -120,10 +169,8 @@ async def job_events(job_id: str, manager: Manager):
                 yield f"event: {'end' if finished else 'progress'}\ndata: {data}\n\n"
                 if finished:
                     return
-            changed = await anyio.to_thread.run_sync(manager.wait_for_change, job, version, 1.0)
-            if changed == version:
+            if await manager.changed(job, version, KEEP_ALIVE_S) == version:
                 yield ": keep-alive\n\n"
-            await asyncio.sleep(0.05)  # coalesce bursts of tile updates
+            await asyncio.sleep(EVENT_INTERVAL_S)
 
-    return StreamingResponse(stream(), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache"})
+    return EventStreamResponse(stream(), headers={"Cache-Control": "no-cache"})

@@ -1,0 +1,74 @@
+"""The request body limit, as ASGI middleware (setting PAINTFARM_MAX_BODY_BYTES).
+
+A client that writes its whole body before it reads (Python's urllib and requests do) gets
+"connection reset" if the server answers early and closes: the kernel drops the unread body
+and resets. So an oversized body is read and thrown away, up to a bound (setting
+PAINTFARM_MAX_DRAIN_BYTES), before the 413 goes out; only a body beyond that bound gets the
+connection closed on it. A body without Content-Length (chunked) is counted as it streams and
+gets the same 413 once it passes the limit, so the limit holds however the body is sent.
+"""
+from __future__ import annotations
+
+import json
+
+from .errors import body as error_body
+
+
+class BodyLimit:
+    def __init__(self, app, limit: int, drain: int):
+        self.app = app
+        self.limit = limit
+        self.drain = drain
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope["headers"]).get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.limit:
+            return await self._reject(receive, send, f"{int(length)} bytes", int(length))
+        if length is not None:
+            return await self.app(scope, receive, send)  # the server enforces the length
+        # Streamed: buffer up to the limit, then hand the body on (the routes read it whole).
+        chunks, size = [], 0
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":
+                break
+            size += len(message.get("body", b""))
+            chunks.append(message)
+            if size > self.limit:
+                return await self._reject(receive, send, f"more than {self.limit} bytes (chunked)",
+                                          None, size)
+            if not message.get("more_body", False):
+                break
+        replay = iter(chunks)
+
+        async def replayed():
+            try:
+                return next(replay)
+            except StopIteration:
+                return await receive()
+
+        return await self.app(scope, replayed, send)
+
+    async def _reject(self, receive, send, what: str, declared: int | None, read: int = 0):
+        # Read what the client is sending anyway, so that it gets to read the answer.
+        close = declared is not None and declared > self.drain
+        while not close:
+            message = await receive()
+            if message["type"] != "http.request":
+                break
+            read += len(message.get("body", b""))
+            if not message.get("more_body", False):
+                break
+            if read > self.drain:
+                close = True
+        content = json.dumps(error_body([
+            f"body: {what} exceeds the limit of {self.limit} bytes "
+            f"(setting PAINTFARM_MAX_BODY_BYTES)"])).encode()
+        headers = [(b"content-type", b"application/json"),
+                   (b"content-length", str(len(content)).encode())]
+        if close:
+            headers.append((b"connection", b"close"))
+        await send({"type": "http.response.start", "status": 413, "headers": headers})
+        await send({"type": "http.response.body", "body": content})

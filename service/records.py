@@ -1,0 +1,76 @@
+"""The job record: one typed model shared by the store (persisted as its JSON), the job manager
+(which updates it) and the API views (which read it), so the code and the OpenAPI document cannot
+drift apart. Records written before a field existed load with that field's default."""
+from __future__ import annotations
+
+from enum import Enum
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class JobStatus(str, Enum):
+    queued = "queued"
+    running = "running"
+    done = "done"
+    failed = "failed"
+    canceled = "canceled"
+
+
+FINISHED = {JobStatus.done, JobStatus.failed, JobStatus.canceled}
+#: Queued or running: what counts against a caller's quota of jobs at once.
+ACTIVE = {JobStatus.queued, JobStatus.running}
+
+
+class StopReason(str, Enum):
+    spp = "spp"                    # reached the requested samples per pixel
+    target_error = "target_error"  # the estimated relMSE fell to the target
+    time_limit = "time_limit"      # the render time limit was reached
+    canceled = "canceled"
+    failed = "failed"
+
+
+class ConvergencePoint(BaseModel):
+    """The film's own error estimate after one pass."""
+    elapsed_s: float = Field(description="render time when the pass landed")
+    spp: int = Field(description="samples per pixel so far")
+    relmse: float | None = Field(description="estimated relative MSE; null before it can be "
+                                             "estimated (one sample)")
+    rmse: float | None = Field(description="estimated root-mean-square error")
+
+
+class JobRecord(BaseModel):
+    # Mutable and not validated on assignment: the manager updates it under the job's lock.
+    model_config = ConfigDict(extra="ignore")
+
+    id: str
+    name: str
+    status: JobStatus = JobStatus.queued
+    owner: str | None = Field(None, description="token name of the submitter; null when the "
+                                                "service runs without tokens")
+    priority: int = 0
+    created_at: float
+    started_at: float | None = None
+    finished_at: float | None = None
+    updated_at: float
+    scene: dict[str, Any]
+    tile_size: int
+    time_limit_s: float | None = None
+    target_error: float | None = None
+    spp_target: int
+    spp_done: int = 0
+    passes_done: int = 0
+    passes_total: int
+    elapsed_s: float = 0.0
+    #: Sum of the tiles' own render times: what the job cost the pool (the daily quota counts it).
+    core_seconds: float = 0.0
+    samples: int = 0
+    rays: int = 0
+    invalid_samples: int = 0
+    invalid_sample_records: list[list[int]] = []
+    error: str | None = None
+    stop_reason: StopReason | None = None
+    warnings: list[str] = []
+    convergence: list[ConvergencePoint] = []
+    #: When the current image landed (the image's Last-Modified).
+    image_at: float | None = None
