@@ -193,9 +193,8 @@ def cmd_token(args) -> None:
     from .auth import Role
     store = _token_store(args)
     if args.action == "add":
-        limits = {k: getattr(args, k) for k in ("max_active_jobs", "max_pixel_samples",
-                                                "core_seconds_per_day", "requests_per_s")
-                  if getattr(args, k, None) is not None}
+        from .quotas import LIMIT_NAMES
+        limits = {k: getattr(args, k) for k in LIMIT_NAMES if getattr(args, k, None) is not None}
         try:
             token = store.add(args.name, Role(args.role), limits)
         except ValueError as err:
@@ -284,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     ta.add_argument("--max-pixel-samples", type=int)
     ta.add_argument("--core-seconds-per-day", type=float)
     ta.add_argument("--requests-per-s", type=float)
+    ta.add_argument("--request-burst", type=int)
     tl = tk_sub.add_parser("list", help="names, roles, dates (never the tokens)")
     tr = tk_sub.add_parser("revoke", help="remove NAME's token")
     tr.add_argument("name")
