@@ -6,7 +6,7 @@ import pytest
 
 from service.config import Settings
 from service.scene_schema import SHIPPED_FILE, render_file
-from tests.service.conftest import room
+from tests.service.conftest import room, wait_job
 from tracer import builtin_scenes, load_scene
 
 
@@ -74,3 +74,76 @@ def test_unknown_route_has_the_error_shape(server):
     with server.client() as c:
         r = c.get("/no/such/thing")
     assert r.status_code == 404 and r.json()["detail"][0]["field"] == "path"
+
+
+def test_pages_newest_first_without_the_curve(server):
+    with server.client() as c:
+        made = [c.post("/jobs", json={"scene": room(8, 8, spp=1), "name": f"p{i}"}).json()["id"]
+                for i in range(5)]
+        seen, cursor, pages = [], None, 0
+        while True:
+            r = c.get("/jobs", params={"limit": 2, **({"cursor": cursor} if cursor else {})})
+            assert r.status_code == 200 and len(r.json()) <= 2
+            assert all("convergence" not in j and "progress" in j for j in r.json())
+            seen += r.json()
+            pages += 1
+            cursor = r.headers.get("x-next-cursor")
+            if cursor is None:
+                assert "link" not in r.headers
+                break
+            assert r.headers["link"].endswith('; rel="next"') and f"cursor={cursor}" in r.headers["link"]
+        ids = [j["id"] for j in seen]
+        assert len(ids) == len(set(ids)) and set(made) <= set(ids) and pages >= 3
+        created = [j["created_at"] for j in seen]
+        assert created == sorted(created, reverse=True)
+        assert ids[:5] == made[::-1]  # newest first
+        for j in made:
+            wait_job(c, j)
+        done = c.get("/jobs", params={"status": "done", "limit": 500}).json()
+        assert set(made) <= {j["id"] for j in done} and all(j["status"] == "done" for j in done)
+        r = c.get("/jobs", params={"cursor": "garbage"})
+        assert r.status_code == 422 and r.json()["errors"][0].startswith("query.cursor")
+        assert c.get("/jobs", params={"limit": 0}).status_code == 422
+
+
+def test_oversized_bodies_get_413_however_they_are_sent(server):
+    import urllib.error
+    import urllib.request
+    big = b'{"scene": {"name": "' + b"x" * (28 << 20) + b'"}}'
+    # urllib writes the whole body before it reads: it must still read the 413, not a reset.
+    req = urllib.request.Request(server.url + "/jobs", data=big, method="POST",
+                                 headers={"Content-Type": "application/json"})
+    try:
+        urllib.request.urlopen(req, timeout=60)
+        raise AssertionError("accepted a 28 MB body")
+    except urllib.error.HTTPError as err:
+        assert err.code == 413 and "PAINTFARM_MAX_BODY_BYTES" in json.loads(err.read())["errors"][0]
+
+    def chunks(total: int, size: int = 1 << 16):
+        for i in range(0, total, size):
+            yield b" " * min(size, total - i)
+
+    with server.client() as c:
+        r = c.post("/jobs", content=chunks(6 << 20), headers={"content-type": "application/json"})
+        assert r.status_code == 413 and "chunked" in r.json()["errors"][0]
+        body = json.dumps({"scene": room(8, 8, spp=1)}).encode()
+        small = c.post("/jobs", content=iter([body[:100], body[100:]]),
+                       headers={"content-type": "application/json"})
+        assert small.status_code == 202, small.text
+        assert c.get("/health").status_code == 200
+
+
+def test_warns_when_listening_beyond_loopback_without_tokens(tmp_path, caplog):
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    settings = Settings(host="0.0.0.0", workers=1, prewarm=False, data_dir=tmp_path)
+    with caplog.at_level("WARNING", logger="paintfarm"):
+        with TestClient(create_app(settings)):  # runs the start-up; binds no port
+            pass
+    assert any("beyond loopback without tokens" in r.message for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="paintfarm"):
+        with TestClient(create_app(settings.model_copy(update={"host": "127.0.0.1"}))):
+            pass
+    assert not caplog.records
