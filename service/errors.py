@@ -112,8 +112,12 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         headers = dict(getattr(exc, "headers", None) or {})
+        status = exc.status_code
         if isinstance(exc.detail, list):
             lines = exc.detail
+        elif status == 400 and "parsing the body" in str(exc.detail):
+            # A body that is not even text (FastAPI's 400): the same answer as malformed JSON.
+            status, lines = 422, ["body: not valid JSON (cannot be decoded as UTF-8 JSON)"]
         elif exc.status_code == 404:
             lines = [f"path: no route {request.url.path}"]
         elif exc.status_code == 405:
@@ -122,4 +126,4 @@ def install(app: FastAPI) -> None:
             lines = [f"method: {request.method} is not allowed here (allowed: {', '.join(allowed)})"]
         else:
             lines = [f"request: {exc.detail}"]
-        return problem(exc.status_code, lines, headers or None)
+        return problem(status, lines, headers or None)

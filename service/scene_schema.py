@@ -25,9 +25,12 @@ from enum import Enum
 from functools import lru_cache
 from pathlib import Path
 
+from pydantic import ValidationError
+
+from tracer import SceneError
 from tracer import constants as C
 from tracer import scene as scene_module
-from tracer.scene import Scene
+from tracer.scene import Scene, format_errors
 
 from .config import Settings
 
@@ -170,6 +173,19 @@ def openapi_components(settings: Settings) -> dict:
     for key in ("$schema", "$id"):
         schema.pop(key)
     return {"Scene": schema, **defs}
+
+
+def parse_request_scene(data: dict) -> Scene:
+    """A scene from a request, held to its schema's types: pydantic's lax mode would take
+    "64" or true for an integer, which the schema (and so every client generated from it)
+    rejects. Validated as JSON in strict mode, where enum names and [x, y, z] arrays are
+    still what they are in a file."""
+    try:
+        return Scene.model_validate_json(json.dumps(data, allow_nan=False), strict=True)
+    except ValidationError as err:
+        raise SceneError(format_errors(err)) from None
+    except ValueError as err:  # cannot happen for a body parsed from JSON; named, not a 500
+        raise SceneError([f"(scene): {err}"]) from None
 
 
 def render_file(settings: Settings | None = None) -> str:

@@ -12,7 +12,8 @@ from .records import ConvergencePoint, JobStatus, StopReason
 
 class JobCreate(BaseModel):
     """POST /jobs body. The scene is validated by the tracer's scene format (tracer.scene)."""
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    # Strict: true is not a priority, "5" is not a tile size (the schema says integer).
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     # Typed in the document (the Scene schema), checked by the tracer's own parser, whose
     # errors name scene fields the way the CLI names them.

@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Response
 from pydantic import TypeAdapter
 
-from tracer import SceneError, compile_scene, parse_scene
+from tracer import SceneError, compile_scene
 
 from .. import quotas
 from ..auth import Caller, CallerDep, get_caller
@@ -19,6 +19,7 @@ from ..jobs import FINISHED, JobConflict, JobNotFound, JobStatus
 from ..media import CSVResponse, EventStreamResponse, JSONBytes
 from ..pagination import PAGE_HEADERS, PageDep
 from ..records import ConvergencePoint
+from ..scene_schema import parse_request_scene
 from ..schemas import JobCreate, JobSummary, JobView
 from ..views import job_summary, job_view
 
@@ -30,6 +31,13 @@ _curve = TypeAdapter(list[ConvergencePoint])
 EVENT_INTERVAL_S = 0.05
 #: A comment line this often keeps proxies from closing an idle event stream (seconds).
 KEEP_ALIVE_S = 15.0
+
+
+#: One Server-Sent Event (OpenAPI 3.1: the schema of an event stream describes each event).
+_EVENT = {"type": "object", "required": ["event", "data"], "properties": {
+    "event": {"type": "string", "enum": ["progress", "end"]},
+    "data": {"type": "string", "contentMediaType": "application/json",
+             "contentSchema": {"$ref": "#/components/schemas/JobView"}}}}
 
 
 def _limits(scene, settings) -> list[str]:
@@ -69,7 +77,7 @@ def _json(model) -> JSONBytes:
 def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller: CallerDep):
     """Submit a scene. Answers at once with the queued job; watch it at Location."""
     try:
-        scene = parse_scene(body.scene)
+        scene = parse_request_scene(body.scene)
     except SceneError as err:
         raise ApiError(422, *[f"scene.{e}" if not e.startswith("(") else f"scene: {e}"
                               for e in err.errors]) from None
@@ -150,7 +158,7 @@ async def convergence_csv(job_id: str, manager: Manager, caller: CallerDep):
 
 
 @router.get("/{job_id}/events", response_class=EventStreamResponse,
-            responses={200: {"content": {"text/event-stream": {"schema": {"type": "string"}}},
+            responses={200: {"content": {"text/event-stream": {"schema": _EVENT}},
                              "description": "`event: progress` with the JobView as data at "
                                             "every change, `event: end` when finished"},
                        **error_responses(404)})

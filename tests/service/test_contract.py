@@ -147,3 +147,25 @@ def test_warns_when_listening_beyond_loopback_without_tokens(tmp_path, caplog):
         with TestClient(create_app(settings.model_copy(update={"host": "127.0.0.1"}))):
             pass
     assert not caplog.records
+
+
+def test_event_stream_matches_its_declared_schema(server):
+    with server.client() as c:
+        doc = c.get("/openapi.json").json()
+        declared = doc["paths"]["/jobs/{job_id}/events"]["get"]["responses"]["200"]["content"][
+            "text/event-stream"]["schema"]
+        job = c.post("/jobs", json={"scene": room(64, 64, spp=200)}).json()
+        events, event = [], {}
+        with c.stream("GET", f"/jobs/{job['id']}/events") as stream:
+            for line in stream.iter_lines():
+                if line.startswith("event: "):
+                    event = {"event": line[7:]}
+                elif line.startswith("data: "):
+                    events.append({**event, "data": line[6:]})
+                    if event["event"] == "end":
+                        break
+    root = {"components": doc["components"]}
+    for e in events:
+        jsonschema.validate(e, {**declared, **root})
+        jsonschema.validate(json.loads(e["data"]), {**declared["properties"]["data"]["contentSchema"], **root})
+    assert [e["event"] for e in events][-1] == "end" and len(events) >= 2

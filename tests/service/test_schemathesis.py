@@ -1,0 +1,41 @@
+"""Schemathesis against a live server: generated requests, every check that applies, zero failures.
+
+Bounded (a few examples per operation, fixed seed) so the default run stays short. The jobs it
+creates stay queued (PAINTFARM_MAX_RUNNING_JOBS=0): the test is about the API's contract, and
+rendering thousands of generated scenes would only slow it down.
+
+Not applied, and why:
+  - positive_data_acceptance (ST202): some rules cannot be stated in JSON Schema, so a
+    schema-valid request can still be refused with 422 naming the rule: a material name must be
+    defined in `materials`, the camera's `up` must not be parallel to the view, a plane's normal
+    must be non-zero, width x height must stay under the pixel limit, a cursor must be one the
+    service gave out. The schema states each of these in its descriptions.
+  - GET /jobs/{id}/events is left out of the run: a stream lasts as long as its job, and these
+    jobs never start. test_contract checks its events against the declared schema on a job
+    that finishes.
+"""
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.service.test_auth import token
+
+SCHEMATHESIS = Path(sys.executable).parent / "schemathesis"
+NOT_APPLIED = ["positive_data_acceptance"]
+EXAMPLES = 8
+SEED = 11
+
+
+def test_schemathesis_finds_no_contract_failures(make_server):
+    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
+                                         "PAINTFARM_PREWARM": "false"})
+    staff = token(server.data_dir, "add", "fuzz", "--role", "staff")  # auth on: ignored_auth applies
+    run = subprocess.run(
+        [str(SCHEMATHESIS), "run", f"{server.url}/openapi.json", "--checks", "all",
+         "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events",
+         "-H", f"Authorization: Bearer {staff}", "-n", str(EXAMPLES), "--seed", str(SEED),
+         "-w", "1", "--request-timeout", "30", "--no-color"],
+        capture_output=True, text=True, timeout=400)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out[-6000:]
+    assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
