@@ -180,12 +180,10 @@ def parse_request_scene(data: dict) -> Scene:
     "64" or true for an integer, which the schema (and so every client generated from it)
     rejects. Validated as JSON in strict mode, where enum names and [x, y, z] arrays are
     still what they are in a file."""
-    try:
-        return Scene.model_validate_json(json.dumps(data, allow_nan=False), strict=True)
+    try:  # NaN and Infinity pass through json.dumps so that the tracer names their field
+        return Scene.model_validate_json(json.dumps(data), strict=True)
     except ValidationError as err:
         raise SceneError(format_errors(err)) from None
-    except ValueError as err:  # cannot happen for a body parsed from JSON; named, not a 500
-        raise SceneError([f"(scene): {err}"]) from None
 
 
 def render_file(settings: Settings | None = None) -> str:
