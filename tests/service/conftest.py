@@ -25,7 +25,9 @@ def free_port() -> int:
 class Server:
     """`paintfarm serve` (or deploy/local-cluster.sh) in its own process group."""
 
-    def __init__(self, data_dir: Path, workers: int = 2, env: dict | None = None, cluster=False):
+    def __init__(self, data_dir: Path, workers: int = 2, env: dict | None = None, cluster=False,
+                 root: Path = ROOT):
+        self.root = root  # the checkout whose code runs (bench/load.py compares two)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.data_dir = data_dir
@@ -37,7 +39,7 @@ class Server:
 
     def start(self, timeout: float = 90.0) -> "Server":
         if self.cluster:
-            cmd = ["bash", str(ROOT / "deploy" / "local-cluster.sh"), "--scheduler-port",
+            cmd = ["bash", str(self.root / "deploy" / "local-cluster.sh"), "--scheduler-port",
                    str(free_port()), "--service-port", str(self.port), "--data-dir",
                    str(self.data_dir), "--workers", str(self.workers)]
             self.env["PYTHON"] = sys.executable
@@ -45,7 +47,7 @@ class Server:
             cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
                    "--data-dir", str(self.data_dir), "--workers", str(self.workers),
                    "--log-level", "warning"]
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, start_new_session=True,
+        self.proc = subprocess.Popen(cmd, cwd=self.root, env=self.env, start_new_session=True,
                                      stdout=open(self.log, "ab"), stderr=subprocess.STDOUT)
         deadline = time.time() + timeout
         while time.time() < deadline:
