@@ -156,6 +156,11 @@ class Prepared:
     warnings: list[str]
 
 
+def _plain(value):
+    """An enum's value (the job record's statuses are enums; a report row holds words)."""
+    return getattr(value, "value", value)
+
+
 def _reject_constant(name: str):
     raise ValueError(f"{name} is not allowed (JSON has no NaN or Infinity)")
 
@@ -251,7 +256,8 @@ class BatchManager:
                 subs = self._write_json_submissions(scenes, input_dir)
             else:
                 subs = read_submissions(Path(source), input_dir, self.settings)
-            reference = self._reference(batch_id, root, options, reference_file, reference_scene)
+            reference = self._reference(batch_id, root, options, reference_file, reference_scene,
+                                        owner)
         except BaseException:
             shutil.rmtree(root, ignore_errors=True)
             raise
@@ -303,7 +309,7 @@ class BatchManager:
         return subs
 
     def _reference(self, batch_id: str, root: Path, options: BatchOptions, reference_file,
-                   reference_scene) -> Reference | None:
+                   reference_scene, owner: str | None) -> Reference | None:
         if reference_file is not None:
             try:
                 image = grading.load_reference(reference_file)
@@ -321,7 +327,8 @@ class BatchManager:
             if over:
                 raise BatchInputError(over)
             job = self.jobs.create(scene, f"batch {batch_id}: reference", options.priority + 1,
-                                   options.tile_size, None, None, [], job_id=f"{batch_id}-reference")
+                                   options.tile_size, None, None, [], owner=owner,
+                                   job_id=f"{batch_id}-reference")
             return Reference(kind="job", job_id=job.id)
         if options.reference_job is not None:
             try:
@@ -334,8 +341,8 @@ class BatchManager:
     def _submit_job(self, batch: Batch, student: str, prep: Prepared, job_id: str) -> None:
         o = batch.record.options
         self.jobs.create(prep.scene, f"{batch.record.name}: {student}", o.priority, o.tile_size,
-                         o.time_limit_s, o.target_error, prep.warnings, job_id=job_id,
-                         scene_dir=str(self._scene_dir(batch, student)))
+                         o.time_limit_s, o.target_error, prep.warnings, owner=batch.record.owner,
+                         job_id=job_id, scene_dir=str(self._scene_dir(batch, student)))
 
     def _scene_dir(self, batch: Batch, student: str) -> Path:
         return Path(batch.record.input_dir) / report.student_dirname(student)
@@ -462,6 +469,13 @@ class BatchManager:
                 self._write_report(batch)
             return Path(batch.record.out_dir)
 
+    def report_file(self, batch_id: str, name: str) -> bytes:
+        """One report file's current bytes, read under the batch's lock: a request that streamed
+        the file from disk could meet another request rewriting it."""
+        batch = self.get(batch_id)
+        with batch.lock:
+            return (self.report_files(batch_id) / name).read_bytes()
+
     def results_zip(self, batch_id: str) -> Path:
         """Every output file of the batch in one zip (rebuilt when the batch changed)."""
         batch = self.get(batch_id)
@@ -482,10 +496,10 @@ class BatchManager:
         rec = batch.record
         self._ensure_thumbnails(batch)
         report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
-                            options=self._options_view(batch))
+                            options=self.options_view(batch))
         batch.report_version = batch.version
 
-    def _options_view(self, batch: Batch) -> dict:
+    def options_view(self, batch: Batch) -> dict:
         o = batch.record.options.model_dump()
         o["reference"] = batch.record.reference is not None
         return o
@@ -604,9 +618,9 @@ class BatchManager:
     def _row_from_job(row: SubmissionRow, job) -> SubmissionRow:
         v = job_view(job)
         last = next((p.relmse for p in reversed(v.convergence) if p.relmse is not None), None)
-        status = v.status if v.status in report.STATUSES else row.status
+        status, stop = _plain(v.status), _plain(v.stop_reason)
         return row.model_copy(update={
-            "status": status, "stop_reason": v.stop_reason,
+            "status": status if status in report.STATUSES else row.status, "stop_reason": stop,
             "errors": [v.error] if v.error else [], "warnings": v.warnings,
             "spp": v.progress.spp_done, "seconds": v.elapsed_s, "samples_per_s": v.samples_per_s,
             "invalid_samples": v.invalid_samples, "relmse_estimate": last})

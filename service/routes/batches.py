@@ -1,33 +1,51 @@
-"""/batches: a course's submissions as one upload, a report per student, the files to grade from."""
+"""/batches: a course's submissions as one upload, a report per student, the files to grade from.
+
+Batches are the staff's tool: with tokens on, a student token gets 403 on every /batches route
+(whatever the id, so ids do not leak). The jobs a batch makes belong to the batch's owner.
+"""
 from __future__ import annotations
 
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from ..auth import Caller, get_caller
 from ..batches import Batch, BatchManager, BatchNotFound, BatchOptions
-from ..deps import BatchesDep, SettingsDep
-from ..errors import validation_lines
+from ..deps import BatchesDep, PageDep
+from ..errors import ApiError, error_responses, validation_lines
 from ..jobs import JobConflict
+from ..media import CSVResponse, JSONBytes, PNGResponse
+from ..pagination import PAGE_HEADERS
 from ..report import SubmissionRow, counts
 from ..submissions import BatchInputError
 
-router = APIRouter(prefix="/batches", tags=["batches"])
+
+def staff_only(caller: Caller = Depends(get_caller)) -> Caller:
+    if not caller.staff:
+        raise ApiError(403, "authorization: batches are run by staff tokens")
+    return caller
+
+
+router = APIRouter(prefix="/batches", tags=["batches"], dependencies=[Depends(staff_only)],
+                   responses=error_responses(401, 403, 422, 429))
 
 
 class SubmissionIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    student: str = Field(min_length=1, max_length=255)
-    scene: dict[str, Any]
+    model_config = ConfigDict(extra="forbid", strict=True)
+    student: str = Field(min_length=1, max_length=255, description="any Unicode")
+    scene: dict[str, Any] = Field(description="a scene (GET /scene.schema.json), validated per "
+                                              "submission: an invalid scene is that submission's "
+                                              "row with its errors, not an error of the request")
 
 
 class BatchCreate(BatchOptions):
     """POST /batches as JSON: the submissions inline, with the batch's options."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
     submissions: list[SubmissionIn] = Field(min_length=1)
 
 
@@ -49,6 +67,9 @@ class BatchView(BatchSummary):
     submissions: list[SubmissionRow]
 
 
+_summaries = TypeAdapter(list[BatchSummary])
+
+
 def batch_summary(manager: BatchManager, batch: Batch, cls=BatchSummary) -> BatchSummary:
     rec = batch.record
     fraction, eta = manager.progress(batch)
@@ -56,7 +77,7 @@ def batch_summary(manager: BatchManager, batch: Batch, cls=BatchSummary) -> Batc
     fields = dict(
         id=rec.id, name=rec.name, status=rec.status, owner=rec.owner, created_at=rec.created_at,
         finished_at=rec.finished_at, counts=counts(rec.rows), progress=round(fraction, 4),
-        eta_s=eta, options=manager._options_view(batch),
+        eta_s=eta, options=manager.options_view(batch),
         links={"self": base, "report_csv": f"{base}/report.csv", "report_json": f"{base}/report.json",
                "contact_sheet": f"{base}/contact_sheet.png", "index_html": f"{base}/index.html",
                "results_zip": f"{base}/results.zip"})
@@ -65,128 +86,167 @@ def batch_summary(manager: BatchManager, batch: Batch, cls=BatchSummary) -> Batc
     return cls(**fields)
 
 
+def _view(manager: BatchManager, batch: Batch, status: int = 200) -> JSONBytes:
+    return JSONBytes(batch_summary(manager, batch, BatchView).model_dump_json(), status_code=status)
+
+
 def _batch(manager: BatchManager, batch_id: str) -> Batch:
     try:
         return manager.get(batch_id)
     except BatchNotFound:
-        raise HTTPException(404, [f"path.id: no batch {batch_id!r}"]) from None
+        raise ApiError(404, f"path.batch_id: no batch {batch_id!r}") from None
 
 
 #: Multipart form fields that are options (all others, and a missing file, are errors).
 FORM_OPTIONS = tuple(BatchOptions.model_fields)
 
 
-@router.post("", status_code=202, response_model=BatchView)
-async def create_batch(request: Request, manager: BatchesDep, settings: SettingsDep,
-                       response: Response):
+def _upload_schema() -> dict:
+    props = {"file": {"type": "string", "format": "binary",
+                      "description": "a .zip: <student>.json files or <student>/ folders"}}
+    for name, prop in BatchOptions.model_json_schema()["properties"].items():
+        props[name] = prop
+    return {"type": "object", "required": ["file"], "properties": props,
+            "additionalProperties": False}
+
+
+def openapi_components() -> dict:
+    schema = BatchCreate.model_json_schema(ref_template="#/components/schemas/{model}")
+    defs = schema.pop("$defs", {})
+    return {"BatchCreate": schema, **defs}
+
+
+@router.post("", status_code=202, response_model=BatchView,
+             openapi_extra={"requestBody": {"required": True, "content": {
+                 "application/json": {"schema": {"$ref": "#/components/schemas/BatchCreate"}},
+                 "multipart/form-data": {"schema": _upload_schema()}}}},
+             responses={202: {"headers": {"Location": {"description": "the batch's URL",
+                                                       "schema": {"type": "string"}}}},
+                        **error_responses(413, 422)})
+async def create_batch(request: Request, manager: BatchesDep, caller: Caller = Depends(staff_only)):
     """A multipart upload (the zip as `file`, options as form fields) or JSON
-    `{"submissions": [{"student", "scene"}], ...options}`."""
-    kind = request.headers.get("content-type", "")
-    if kind.startswith("multipart/form-data"):
-        batch = await _create_from_upload(request, manager)
+    `{"submissions": [{"student", "scene"}], ...options}`. Every submission is validated on its
+    own: a broken one is a row with its errors, never a failed request."""
+    if request.headers.get("content-type", "").startswith("multipart/form-data"):
+        batch = await _create_from_upload(request, manager, caller)
     else:
         try:
             body = BatchCreate.model_validate_json(await request.body())
         except ValidationError as err:
-            raise HTTPException(422, validation_lines(err.errors())) from None
+            raise ApiError(422, *validation_lines(err.errors())) from None
         options = BatchOptions(**body.model_dump(exclude={"submissions"}))
         try:
-            batch = manager.create(None, options,
+            batch = manager.create(None, options, owner=caller.name,
                                    scenes=[(s.student, s.scene) for s in body.submissions])
         except BatchInputError as err:
-            raise HTTPException(422, err.errors) from None
+            raise ApiError(422, *err.errors) from None
+    response = _view(manager, batch, 202)
     response.headers["Location"] = f"/batches/{batch.id}"
-    return batch_summary(manager, batch, BatchView)
+    return response
 
 
-async def _create_from_upload(request: Request, manager: BatchManager) -> Batch:
+async def _create_from_upload(request: Request, manager: BatchManager, caller: Caller) -> Batch:
     form = await request.form(max_files=1, max_fields=len(FORM_OPTIONS) + 1)
     try:
-        upload = form.get("file")
         unknown = [k for k in form.keys() if k != "file" and k not in FORM_OPTIONS]
         if unknown:
-            raise HTTPException(422, [f"{k}: unknown field" for k in unknown])
+            raise ApiError(422, *[f"{k}: unknown field" for k in unknown])
+        upload = form.get("file")
         if upload is None or isinstance(upload, str):
-            raise HTTPException(422, ["file: required: the zip of submissions, as a file field"])
+            raise ApiError(422, "file: required: the zip of submissions, as a file field")
         try:
             options = BatchOptions(**{k: v for k, v in form.items() if k != "file" and v != ""})
         except ValidationError as err:
-            raise HTTPException(422, validation_lines(err.errors())) from None
+            raise ApiError(422, *validation_lines(err.errors())) from None
         with tempfile.NamedTemporaryFile(suffix=".zip", delete=False) as tmp:
             shutil.copyfileobj(upload.file, tmp)
         try:
-            return manager.create(Path(tmp.name), options)
+            return manager.create(Path(tmp.name), options, owner=caller.name)
         except BatchInputError as err:
-            raise HTTPException(422, err.errors) from None
+            raise ApiError(422, *err.errors) from None
         finally:
             Path(tmp.name).unlink(missing_ok=True)
     finally:
         await form.close()
 
 
-@router.get("", response_model=list[BatchSummary])
-def list_batches(manager: BatchesDep):
-    return [batch_summary(manager, b) for b in manager.list()]
+@router.get("", response_model=list[BatchSummary], responses={200: {"headers": PAGE_HEADERS}})
+def list_batches(manager: BatchesDep, page: PageDep):
+    """Batches, newest first, without their rows."""
+    return page.respond(manager.list(), lambda b: (b.record.created_at, b.id),
+                        lambda batches: _summaries.dump_json([batch_summary(manager, b) for b in batches]))
 
 
-@router.get("/{batch_id}", response_model=BatchView)
+@router.get("/{batch_id}", response_model=BatchView, responses=error_responses(404))
 def get_batch(batch_id: str, manager: BatchesDep):
-    return batch_summary(manager, _batch(manager, batch_id), BatchView)
+    return _view(manager, _batch(manager, batch_id))
 
 
-@router.post("/{batch_id}/cancel", response_model=BatchView)
+@router.post("/{batch_id}/cancel", response_model=BatchView, responses=error_responses(404, 409))
 def cancel_batch(batch_id: str, manager: BatchesDep):
+    """Cancel the batch's unfinished submissions; their partial images are kept."""
     _batch(manager, batch_id)
     try:
-        return batch_summary(manager, manager.cancel(batch_id), BatchView)
+        return _view(manager, manager.cancel(batch_id))
     except JobConflict as err:
-        raise HTTPException(409, [f"status: {err}"]) from None
+        raise ApiError(409, f"status: {err}") from None
 
 
-@router.post("/{batch_id}/submissions/{student}/rerun", response_model=BatchView)
+@router.post("/{batch_id}/submissions/{student}/rerun", response_model=BatchView,
+             responses=error_responses(404, 409))
 def rerun_submission(batch_id: str, student: str, manager: BatchesDep):
+    """Render one submission again, validated again from its stored files: the same bits."""
     _batch(manager, batch_id)
     try:
-        return batch_summary(manager, manager.rerun(batch_id, student), BatchView)
+        return _view(manager, manager.rerun(batch_id, student))
     except KeyError:
-        raise HTTPException(404, [f"path.student: no submission {student!r} in batch {batch_id!r}"]) \
+        raise ApiError(404, f"path.student: no submission {student!r} in batch {batch_id!r}") \
             from None
     except JobConflict as err:
-        raise HTTPException(409, [f"status: {err}"]) from None
+        raise ApiError(409, f"status: {err}") from None
 
 
-_FILES = {"report.csv": "text/csv; charset=utf-8", "report.json": "application/json",
-          "contact_sheet.png": "image/png", "index.html": "text/html; charset=utf-8"}
+class HTMLResponse(Response):
+    media_type = "text/html"
 
 
-def _report_file(manager: BatchManager, batch_id: str, name: str) -> FileResponse:
+def _file(manager: BatchManager, batch_id: str, name: str, cls: type[Response]) -> Response:
     _batch(manager, batch_id)
-    path = manager.report_files(batch_id) / name
-    return FileResponse(path, media_type=_FILES[name], headers={"Cache-Control": "no-cache"})
+    return cls(manager.report_file(batch_id, name), headers={"Cache-Control": "no-cache"})
 
 
-@router.get("/{batch_id}/report.csv", responses={200: {"content": {"text/csv": {}}}})
+def _declared(media: str, what: str) -> dict:
+    return {200: {"content": {media: {"schema": {"type": "string"}}}, "description": what},
+            **error_responses(404)}
+
+
+@router.get("/{batch_id}/report.csv", response_class=CSVResponse,
+            responses=_declared("text/csv", "one row per submission"))
 def report_csv(batch_id: str, manager: BatchesDep):
-    return _report_file(manager, batch_id, "report.csv")
+    return _file(manager, batch_id, "report.csv", CSVResponse)
 
 
-@router.get("/{batch_id}/report.json")
-def report_json(batch_id: str, manager: BatchesDep):
-    return _report_file(manager, batch_id, "report.json")
+@router.get("/{batch_id}/report.json", responses=error_responses(404))
+def report_json(batch_id: str, manager: BatchesDep) -> dict[str, Any]:
+    """The rows, the options and the counts per status."""
+    return _file(manager, batch_id, "report.json", JSONBytes)
 
 
-@router.get("/{batch_id}/contact_sheet.png", responses={200: {"content": {"image/png": {}}}})
+@router.get("/{batch_id}/contact_sheet.png", response_class=PNGResponse,
+            responses=_declared("image/png", "a labelled thumbnail per submission"))
 def contact_sheet(batch_id: str, manager: BatchesDep):
-    return _report_file(manager, batch_id, "contact_sheet.png")
+    return _file(manager, batch_id, "contact_sheet.png", PNGResponse)
 
 
-@router.get("/{batch_id}/index.html", responses={200: {"content": {"text/html": {}}}})
+@router.get("/{batch_id}/index.html", response_class=HTMLResponse,
+            responses=_declared("text/html", "the report as one offline page"))
 def index_html(batch_id: str, manager: BatchesDep):
-    return _report_file(manager, batch_id, "index.html")
+    return _file(manager, batch_id, "index.html", HTMLResponse)
 
 
-@router.get("/{batch_id}/results.zip", responses={200: {"content": {"application/zip": {}}}})
+@router.get("/{batch_id}/results.zip", response_class=FileResponse,
+            responses=_declared("application/zip", "every output file of the batch"))
 def results_zip(batch_id: str, manager: BatchesDep):
     _batch(manager, batch_id)
-    path = manager.results_zip(batch_id)
-    return FileResponse(path, media_type="application/zip", filename=f"batch-{batch_id}.zip")
+    return FileResponse(manager.results_zip(batch_id), media_type="application/zip",
+                        filename=f"batch-{batch_id}.zip")
