@@ -123,7 +123,8 @@ def crossover(size: int, spp: int) -> list[tuple[int, float, float]]:
     rows = []
     base = load_scene().model_dump(mode="json")
     rng = np.random.default_rng(2)
-    for n in (0, 4, 8, 12, 28, 60):
+    default = C.BVH_MIN_OBJECTS
+    for n in (0, 12, 28, 60, 124, 252):
         d = json.loads(json.dumps(base))
         c = rng.uniform([-2.5, -2.3, -5.3], [2.5, 2.5, -2.0], (n, 3))
         d["objects"] += [{"type": "sphere", "center": ci.tolist(), "radius": float(rng.uniform(0.05, 0.15)),
@@ -140,7 +141,7 @@ def crossover(size: int, spp: int) -> list[tuple[int, float, float]]:
                 film = render(sc)
                 best = max(best, film.rays / (time.perf_counter() - t0))
             speeds.append(best)
-        C.BVH_MIN_OBJECTS = 16
+        C.BVH_MIN_OBJECTS = default
         rows.append((sum(isinstance(o, Sphere) for o in sc.objects), speeds[0], speeds[1]))
     return rows
 
@@ -152,7 +153,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", type=Path, help="write the generated scenes here and keep them")
     ap.add_argument("--skip-crossover", action="store_true")
+    ap.add_argument("--crossover-only", action="store_true")
     args = ap.parse_args()
+    if args.crossover_only:
+        return print_crossover()
     folder = args.keep or Path(tempfile.mkdtemp(prefix="paintfarm-scaling-"))
     folder.mkdir(parents=True, exist_ok=True)
     print(f"scenes in {folder}; {args.size}x{args.size}, {args.spp} spp, {args.workers} workers")
@@ -194,10 +198,14 @@ def main() -> None:
     print(f"tile-task overhead, 1M-triangle scene ({big.nbytes() / 1e6:.0f} MB): {every * 1e3:.1f} ms "
           f"with the scene in every task, {once * 1e3:.1f} ms sent once per worker ({every / once:.0f}x)")
     if not args.skip_crossover:
-        print("\nlinear loop vs BVH, the lecture's room plus n spheres (in-process, 1 core):")
-        print(f"{'bounded objects':>16} {'linear rays/s':>14} {'bvh rays/s':>12}")
-        for count, lin, bvh in crossover(48, 16):
-            print(f"{count:>16} {lin:>14,.0f} {bvh:>12,.0f}")
+        print_crossover()
+
+
+def print_crossover() -> None:
+    print("\nlinear loop vs BVH, the lecture's room plus n spheres (in-process, 1 core, best of 3):")
+    print(f"{'bounded objects':>16} {'linear rays/s':>14} {'bvh rays/s':>12} {'bvh/linear':>10}")
+    for count, lin, bvh in crossover(48, 16):
+        print(f"{count:>16} {lin:>14,.0f} {bvh:>12,.0f} {bvh / lin:>10.2f}")
 
 
 if __name__ == "__main__":

@@ -90,8 +90,9 @@ MESH_FILE_SUFFIXES = (".obj", ".ply")
 
 # --- Acceleration -------------------------------------------------------------------------------
 #: Scenes with at least this many bounded objects (spheres + triangles) trace through a BVH;
-#: below it the linear loop over every object is faster (measured: README, bench/scaling.py).
-BVH_MIN_OBJECTS = 16
+#: below it the linear loop over every object is faster: the crossover lies between 32 and 64
+#: objects (`bench/scaling.py --crossover-only`, README).
+BVH_MIN_OBJECTS = 48
 #: Binned SAH: candidate splits per node (pbrt-v4's 12 buckets) and the largest leaf.
 BVH_BUCKETS = 12
 BVH_MAX_LEAF = 4

@@ -11,7 +11,8 @@ Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``)
               lights[nl] = object id of each light (an emissive sphere or triangle);
               triangles[nt, 9] = three vertices; triangle_material[nt]; triangle_light[nt];
               light_cdf[nl], light_probability[nl] (choice by power), light_area[nl];
-              bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh))
+              bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh);
+              inside the kernels also the BVH traversal stack, appended by with_stack)
   materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
 Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
 """
@@ -24,7 +25,7 @@ from . import codes
 from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
 from .camera import camera_direction
 from .jit import kernel
-from .bvh import bvh_closest
+from .bvh import bvh_closest, with_stack
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
 from .sampling import pixel_key, sample_dim, sample_key
 from .shapes import plane_distance, sphere_distance
@@ -316,6 +317,7 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
     rays = 0
     invalid = 0
     no_log = np.empty((0, LOG_FIELDS))
+    traced = with_stack(geometry)
     for j in range(h):
         py = y0 + j
         for i in range(w):
@@ -326,7 +328,7 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
                 ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
                 uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
                 d = camera_direction(fparams, width, height, px + ux, py + uy)
-                value, r = trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s,
+                value, r = trace_path(fparams, iparams, traced, materials, d, pix_key, smp_key, s,
                                       no_log)
                 rays += r
                 # Drop and record invalid samples: nothing non-finite or negative reaches the film.
@@ -360,13 +362,14 @@ def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
     ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
     uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
     d = camera_direction(fparams, width, iparams[codes.I_HEIGHT], px + ux, py + uy)
-    return trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, s, log)
+    return trace_path(fparams, iparams, with_stack(geometry), materials, d, pix_key, smp_key, s, log)
 
 
 @kernel
 def closest_hits(geometry, origins, directions, t_out, id_out):
     """closest_hit for each row of origins and (unit) directions, from no surface."""
+    traced = with_stack(geometry)
     for r in range(origins.shape[0]):
         o = (origins[r, 0], origins[r, 1], origins[r, 2])
         d = (directions[r, 0], directions[r, 1], directions[r, 2])
-        t_out[r], id_out[r] = closest_hit(geometry, o, d, -1, False)
+        t_out[r], id_out[r] = closest_hit(traced, o, d, -1, False)
