@@ -154,6 +154,7 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, help="write the generated scenes here and keep them")
     ap.add_argument("--skip-crossover", action="store_true")
     ap.add_argument("--crossover-only", action="store_true")
+    ap.add_argument("--generate-only", action="store_true", help="write the scenes to --keep, stop")
     args = ap.parse_args()
     if args.crossover_only:
         return print_crossover()
@@ -170,6 +171,8 @@ def main() -> None:
     spheres = room(random_spheres(10_000), args.size, args.spp, "spheres_10k")
     (folder / "spheres_10k.json").write_text(json.dumps(spheres))
     rows.append(("10k spheres", folder / "spheres_10k.json", 0))
+    if args.generate_only:
+        return
 
     print(f"\n{'scene':>18} {'rays/s':>12} {'rays/sample':>11} {'compile_s':>9} {'bvh_build_s':>11} "
           f"{'bytes/tri':>9} {'scene_MB':>8} {'peak_RSS_MB':>11}")

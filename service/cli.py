@@ -146,10 +146,10 @@ def cmd_submit(args) -> None:
     import httpx
     from tqdm import tqdm
 
-    from tracer import SceneError, load_scene
+    from tracer import SceneError, inline_meshes, load_scene
 
     try:
-        scene = load_scene(args.scene).model_dump(mode="json")
+        scene = inline_meshes(load_scene(args.scene))  # the service takes inline meshes only
     except SceneError as err:
         sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
     body = {"scene": scene}

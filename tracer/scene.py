@@ -418,5 +418,18 @@ def load_scene(source: str | Path | None = None) -> Scene:
     return parse_scene(text, base_dir=path.resolve().parent)
 
 
+def inline_meshes(scene: Scene) -> dict:
+    """The scene as JSON with every mesh file replaced by its triangles inline (transform
+    applied): what may be posted to the service, which accepts inline meshes only."""
+    data = scene.model_dump(mode="json", exclude_none=True)
+    for i, obj in enumerate(scene.objects):
+        if isinstance(obj, Mesh) and obj.file is not None:
+            tris = obj.triangles()
+            data["objects"][i] = {"type": "mesh", "material": data["objects"][i]["material"],
+                                  "vertices": tris.reshape(-1, 3).tolist(),
+                                  "faces": np.arange(3 * len(tris)).reshape(-1, 3).tolist()}
+    return data
+
+
 def builtin_scenes() -> list[str]:
     return sorted(p.name for p in BUILTIN_SCENES.glob("*.json"))

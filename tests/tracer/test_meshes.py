@@ -165,3 +165,14 @@ def test_compiling_never_reads_the_file(tmp_path):
     scene = with_object({"type": "mesh", "file": "box.obj", "material": WHITE}, tmp_path)
     os.remove(tmp_path / "box.obj")
     assert len(compile_scene(scene).geometry[6]) == 12
+
+
+def test_inline_meshes_gives_a_scene_the_service_accepts(tmp_path):
+    from tracer import inline_meshes
+    trimesh.creation.box().export(tmp_path / "box.obj")
+    scene = with_object({"type": "mesh", "file": "box.obj", "material": WHITE,
+                         "transform": {"rotate": [10, 20, 30]}}, tmp_path)
+    data = inline_meshes(scene)
+    assert "file" not in data["objects"][1] and "transform" not in data["objects"][1]
+    again = parse_scene(json.loads(json.dumps(data)))
+    np.testing.assert_array_equal(again.objects[1].triangles(), scene.objects[1].triangles())
