@@ -188,14 +188,14 @@ async def measure(server: Server, headers: dict, args) -> list[str]:
     capacity = None
     try:
         for rate in RATES + SWEEP:
+            if rate not in RATES and capacity is not None:
+                break  # the sweep goes on only until p99 passes the mark
             note(f"GET /jobs/{{id}} at {rate} req/s")
             pool.close()  # the server closes connections idle for 5 s: start each step afresh
             r = await open_loop(pool, "GET", f"/jobs/{target}", rate, args.seconds, args.timeout)
-            if rate in RATES or capacity is None:
-                out.append(row("GET /jobs/{id}", r))
+            out.append(row("GET /jobs/{id}", r))
             if capacity is None and r["p99"] > CAPACITY_P99_S:
                 capacity = r
-                break
         for rate in RATES:
             note(f"GET image.png at {rate} req/s")
             pool.close()

@@ -227,6 +227,8 @@ class JobManager:
             with self._lock:
                 self._threads = {k: t for k, t in self._threads.items() if t.is_alive()}
                 free = self.settings.max_running_jobs - len(self._threads)
+                if free <= 0:
+                    continue  # every POST wakes us: sort a long queue only when a slot is free
                 queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
                                 key=lambda j: (-j.record.priority, j.record.created_at))
                 for job in queued[:max(free, 0)]:
