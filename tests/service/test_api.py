@@ -75,7 +75,8 @@ def test_progressive_image_after_first_pass(server, tmp_path):
 
 def test_server_sent_events(server):
     with server.client() as c:
-        job = c.post("/jobs", json={"scene": room(16, 16, spp=8)}).json()
+        # Long enough (several passes) that the stream opens before the job ends.
+        job = c.post("/jobs", json={"scene": room(48, 48, spp=64)}).json()
         events = []
         with c.stream("GET", f"/jobs/{job['id']}/events") as stream:
             for line in stream.iter_lines():
