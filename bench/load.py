@@ -36,6 +36,9 @@ SWEEP = (600, 800, 1200, 1600)
 CAPACITY_P99_S = 0.100
 SATURATING_JOBS = 8
 SSE_SUBSCRIBERS = 100
+#: Measure once every job has this many passes (1+2+4+8+16 spp): past the burst of short
+#: first passes, which land (and save the film) several times a second.
+STEADY_PASSES = 5
 
 
 class Conn:
@@ -177,8 +180,9 @@ async def measure(server: Server, headers: dict, args) -> list[str]:
     wait_job(client, warm["id"], timeout=300)  # kernel compiled and loaded in every worker
     big = {"scene": room(256, 256, spp=1 << 20), "tile_size": 32}
     jobs = [client.post("/jobs", json=big).json()["id"] for _ in range(SATURATING_JOBS)]
-    for j in jobs:
-        wait_job(client, j, check=lambda v: v["progress"]["passes_done"] >= 1, timeout=300)
+    for j in jobs:  # past the first, short passes: the workers are saturated, steadily
+        wait_job(client, j, check=lambda v: v["progress"]["passes_done"] >= STEADY_PASSES,
+                 timeout=600)
     note(f"{SATURATING_JOBS} jobs rendering")
     target = jobs[0]
     pool = Pool(server.port, headers)
@@ -241,6 +245,7 @@ def main() -> None:
     ap.add_argument("--root", type=Path, default=ROOT, help="serve the code in this directory")
     ap.add_argument("--no-token", action="store_true", help="run without tokens (auth off)")
     args = ap.parse_args()
+    load = os.getloadavg()  # the machine is shared: say how busy it was
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         headers = {}
@@ -258,7 +263,8 @@ def main() -> None:
             server.stop()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {args.workers} workers; "
           f"{SATURATING_JOBS} jobs rendering (256x256 room); code: {args.root}; "
-          f"auth {'off' if args.no_token else 'on (staff token)'}; {args.seconds:g} s per step")
+          f"auth {'off' if args.no_token else 'on (staff token)'}; {args.seconds:g} s per step; "
+          f"load average at start {load[0]:.1f}, at end {os.getloadavg()[0]:.1f}")
     print("\n".join(lines))
 
 
