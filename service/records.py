@@ -9,7 +9,19 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 
-class JobStatus(str, Enum):
+class _Word(str, Enum):
+    """An enum whose members are their words in text too: str() and f-strings give "done", not
+    "JobStatus.done" (what a str mixin gives from Python 3.11 on), so CSV rows and messages that
+    format a status read as before it was typed."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+class JobStatus(_Word):
     queued = "queued"
     running = "running"
     done = "done"
@@ -22,7 +34,7 @@ FINISHED = {JobStatus.done, JobStatus.failed, JobStatus.canceled}
 ACTIVE = {JobStatus.queued, JobStatus.running}
 
 
-class StopReason(str, Enum):
+class StopReason(_Word):
     spp = "spp"                    # reached the requested samples per pixel
     target_error = "target_error"  # the estimated relMSE fell to the target
     time_limit = "time_limit"      # the render time limit was reached
