@@ -8,7 +8,7 @@ from fastapi import FastAPI
 from . import errors
 from .config import Settings
 from .jobs import JobManager
-from .routes import health, images, jobs
+from .routes import events, health, images, jobs, ui
 from .store import Store
 
 
@@ -43,4 +43,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(images.router)
     app.include_router(health.router)
+    app.include_router(events.router)
+    ui.install(app)
     return app

@@ -42,6 +42,10 @@ class Settings(BaseModel):
     prewarm: bool = True
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
+    #: GET /events (the web pages' live job list): a burst of changes within this many seconds
+    #: becomes one event per job, and a comment line keeps an idle stream open this often.
+    events_coalesce_s: float = Field(0.25, ge=0)
+    events_keepalive_s: float = Field(15.0, gt=0)
 
     @classmethod
     def from_env(cls, **overrides) -> "Settings":

@@ -89,6 +89,10 @@ class JobManager:
         self._stopping = threading.Event()
         self._threads: dict[str, threading.Thread] = {}
         self._fairness = 0
+        #: Bumps whenever any job changes, appears or goes (the list-wide event stream's clock).
+        self.version = 0
+        self._listeners: set = set()
+        self._listeners_lock = threading.Lock()
         for record in store.load_all():
             self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
@@ -152,6 +156,7 @@ class JobManager:
             self._jobs[job_id] = job
         self.store.save(record)
         self._wake.set()
+        self._bump()
         return job
 
     def get(self, job_id: str) -> Job:
@@ -182,6 +187,7 @@ class JobManager:
         with self._lock:
             self._jobs.pop(job_id, None)
         self.store.delete(job_id)
+        self._bump()
 
     def image(self, job_id: str, fmt: str, exposure: float) -> tuple[bytes, str, float]:
         """(file bytes, ETag, Last-Modified time) of the job's current image."""
@@ -194,6 +200,24 @@ class JobManager:
                 job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
             return job.image_cache[key], etag, job.record["image_at"]
+
+    def add_listener(self, callback) -> None:
+        """Call `callback()` (from whichever thread made the change) whenever any job changes.
+        Callbacks, not a Condition to wait on: an event stream per browser tab must not hold a
+        thread of the request pool while it waits."""
+        with self._listeners_lock:
+            self._listeners.add(callback)
+
+    def remove_listener(self, callback) -> None:
+        with self._listeners_lock:
+            self._listeners.discard(callback)
+
+    def _bump(self) -> None:
+        with self._listeners_lock:
+            self.version += 1
+            listeners = list(self._listeners)
+        for callback in listeners:
+            callback()
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
         with job.updated:
@@ -223,12 +247,15 @@ class JobManager:
                 free = self.settings.max_running_jobs - len(self._threads)
                 queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
                                 key=lambda j: (-j.record["priority"], j.record["created_at"]))
-                for job in queued[:max(free, 0)]:
+                started = queued[:max(free, 0)]
+                for job in started:
                     job.record["status"] = JobStatus.running.value
                     t = threading.Thread(target=self._run, args=(job,), name=f"job-{job.id}",
                                          daemon=True)
                     self._threads[job.id] = t
                     t.start()
+            for job in started:
+                self._changed(job)  # now running: tell watchers before the kernel compiles
 
     def _changed(self, job: Job, persist: bool = False) -> None:
         job.record["updated_at"] = _now()
@@ -237,6 +264,7 @@ class JobManager:
         with job.updated:
             job.version += 1
             job.updated.notify_all()
+        self._bump()
 
     def _finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
         job.record.update(status=status.value, stop_reason=reason.value, error=error,

@@ -34,5 +34,5 @@ def job_view(job: Job) -> JobView:
         updated_at=rec["updated_at"],
         links={"self": base, "image_exr": f"{base}/image.exr", "image_png": f"{base}/image.png",
                "events": f"{base}/events", "convergence_csv": f"{base}/convergence.csv",
-               "convergence_json": f"{base}/convergence.json"})
+               "convergence_json": f"{base}/convergence.json", "scene": f"{base}/scene.json"})
 

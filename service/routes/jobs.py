@@ -95,6 +95,12 @@ def convergence_json(job_id: str, manager: Manager):
     return _job(manager, job_id).record["convergence"]
 
 
+@router.get("/{job_id}/scene.json")
+def scene_json(job_id: str, manager: Manager):
+    """The job's scene, as validated (defaults filled in): what `paintfarm render` replays."""
+    return _job(manager, job_id).record["scene"]
+
+
 @router.get("/{job_id}/convergence.csv")
 def convergence_csv(job_id: str, manager: Manager):
     out = io.StringIO()

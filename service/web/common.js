@@ -1,0 +1,149 @@
+// Shared by every page: the JSON API, live streams, formatting, small DOM helpers.
+
+/** Fetch JSON from the API; a non-2xx answer throws an ApiError carrying the API's error lines. */
+export class ApiError extends Error {
+  constructor(status, body) {
+    const lines = (body && body.errors) || [`HTTP ${status}`];
+    super(lines.join("; "));
+    this.status = status;
+    this.detail = (body && Array.isArray(body.detail)) ? body.detail : [];
+    this.lines = lines;
+  }
+}
+
+export async function api(path, options = {}) {
+  const init = { ...options, headers: { Accept: "application/json", ...(options.headers || {}) } };
+  if (options.json !== undefined) {
+    init.method = init.method || "POST";
+    init.body = JSON.stringify(options.json);
+    init.headers["Content-Type"] = "application/json";
+  }
+  const r = await fetch(path, init);
+  const text = await r.text();
+  let body = null;
+  try { body = text ? JSON.parse(text) : null; } catch { body = { errors: [text.slice(0, 300)] }; }
+  if (!r.ok) throw new ApiError(r.status, body);
+  return body;
+}
+
+/**
+ * An EventSource that calls onOpen on every (re)connect, so the page refetches its snapshot:
+ * the streams replay nothing, and events missed while disconnected are only in the snapshot.
+ * The browser reconnects by itself after a dropped connection; we reopen after an error that
+ * closed the source for good (e.g. the service restarted and answered 5xx once).
+ */
+export function liveStream(url, { onOpen, events }) {
+  let source = null;
+  let closed = false;
+  const open = () => {
+    if (closed) return;
+    source = new EventSource(url);
+    source.onopen = () => onOpen && onOpen();
+    for (const [name, fn] of Object.entries(events)) {
+      source.addEventListener(name, (e) => fn(JSON.parse(e.data)));
+    }
+    source.onerror = () => {
+      setLiveState(false);
+      if (source.readyState === EventSource.CLOSED) setTimeout(open, RECONNECT_MS);
+    };
+    source.addEventListener("open", () => setLiveState(true));
+  };
+  open();
+  return { close() { closed = true; if (source) source.close(); setLiveState(null); } };
+}
+
+/** Delay before reopening a stream that the browser gave up on. */
+const RECONNECT_MS = 2000;
+
+function setLiveState(ok) {
+  const el = document.getElementById("live");
+  if (!el) return;
+  el.dataset.state = ok === null ? "off" : ok ? "on" : "lost";
+  el.textContent = ok === null ? "" : ok ? "live" : "reconnecting…";
+}
+
+/** Call fn at most once per `ms`, the last call always landing (trailing edge). */
+export function throttle(fn, ms) {
+  let timer = null, last = 0;
+  return (...args) => {
+    const wait = Math.max(0, last + ms - Date.now());
+    clearTimeout(timer);
+    timer = setTimeout(() => { last = Date.now(); fn(...args); }, wait);
+  };
+}
+
+// --- formatting ---------------------------------------------------------------------------------
+export function fmtSeconds(s) {
+  if (s === null || s === undefined || !isFinite(s)) return "–";
+  if (s < 10) return `${s.toFixed(1)} s`;
+  if (s < 90) return `${Math.round(s)} s`;
+  if (s < 5400) return `${Math.floor(s / 60)} min ${String(Math.round(s % 60)).padStart(2, "0")} s`;
+  return `${Math.floor(s / 3600)} h ${String(Math.round((s % 3600) / 60)).padStart(2, "0")} min`;
+}
+
+export function fmtRate(x) {
+  if (x === null || x === undefined || !isFinite(x)) return "–";
+  const units = [[1e9, "G"], [1e6, "M"], [1e3, "k"]];
+  for (const [v, u] of units) if (x >= v) return `${(x / v).toPrecision(3)} ${u}`;
+  return x.toPrecision(3);
+}
+
+export function fmtNumber(x, digits = 3) {
+  if (x === null || x === undefined) return "–";
+  if (typeof x !== "number") return String(x);
+  if (Number.isInteger(x)) return x.toLocaleString("en-US");
+  return Math.abs(x) >= 1e4 || Math.abs(x) < 1e-3 ? x.toExponential(digits - 1) : x.toPrecision(digits);
+}
+
+export function fmtTime(t) {
+  if (!t) return "–";
+  return new Date(t * 1000).toLocaleString(undefined, { dateStyle: "short", timeStyle: "medium" });
+}
+
+// --- DOM ------------------------------------------------------------------------------------------
+/** h("a.badge", {href}, "text", child): a small element builder (classes after the dot). */
+export function h(tag, attrs = {}, ...children) {
+  const [name, ...classes] = tag.split(".");
+  const el = document.createElement(name);
+  if (classes.length) el.className = classes.join(" ");
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k.startsWith("on")) el.addEventListener(k.slice(2), v);
+    else if (k === "dataset") Object.assign(el.dataset, v);
+    else el.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return el;
+}
+
+export function badge(status) {
+  return h("span.badge", { dataset: { status } }, status);
+}
+
+/** A progress bar (role=progressbar, aria-valuenow in [0, 1]) or an update of one. */
+export function progressBar(fraction, el = null) {
+  el = el || h("div.bar", { role: "progressbar", "aria-valuemin": 0, "aria-valuemax": 1 },
+               h("div.fill"));
+  const f = Math.max(0, Math.min(1, fraction || 0));
+  el.setAttribute("aria-valuenow", f.toFixed(4));
+  el.firstChild.style.width = `${(100 * f).toFixed(1)}%`;
+  el.title = `${(100 * f).toFixed(1)} %`;
+  return el;
+}
+
+/** The job's current PNG: a URL that changes when a pass lands (the server revalidates by ETag). */
+export function imageUrl(jobId, passes, exposure = 0) {
+  const q = new URLSearchParams({ exposure: String(exposure), pass: String(passes) });
+  return `/jobs/${encodeURIComponent(jobId)}/image.png?${q}`;
+}
+
+export const FINISHED = new Set(["done", "failed", "canceled"]);
+
+export function showError(where, err) {
+  const el = typeof where === "string" ? document.getElementById(where) : where;
+  el.hidden = false;
+  el.textContent = err instanceof ApiError ? err.lines.join("\n") : String(err);
+}
