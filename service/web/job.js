@@ -66,7 +66,7 @@ function show(view) {
   $("title").textContent = view.name;
   $("status").replaceChildren(badge(view.status));
   progressBar(p.fraction, $("progress"));
-  const tiles = p.tiles_total ? ` · tile ${p.tiles_done} / ${p.tiles_total} of a ${view.status === "running" ? "" : "last "}pass` : "";
+  const tiles = p.tiles_total ? ` · ${p.tiles_done} of ${p.tiles_total} tiles of pass ${p.passes_done + 1}` : "";
   $("progress-text").textContent = `${(100 * p.fraction).toFixed(1)} % · pass ${p.passes_done} of ${p.passes_total}` +
     ` · ${p.spp_done} / ${p.spp_target} spp${tiles}` +
     (view.status === "running" || view.status === "queued" ? ` · ETA ${fmtSeconds(view.eta_s)}` : "");
