@@ -7,6 +7,7 @@ from fastapi import FastAPI
 
 from . import errors
 from .config import Settings
+from .denoise import Denoiser
 from .jobs import JobManager
 from .routes import events, health, images, jobs, ui
 from .store import Store
@@ -39,6 +40,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Render jobs for a physically based path tracer. POST a scene, "
                               "watch it converge, fetch EXR or PNG at any time.")
     app.state.settings = settings
+    app.state.denoiser = Denoiser(settings.denoise_cache_images)
     errors.install(app)
     app.include_router(jobs.router)
     app.include_router(images.router)

@@ -46,6 +46,8 @@ class Settings(BaseModel):
     #: becomes one event per job, and a comment line keeps an idle stream open this often.
     events_coalesce_s: float = Field(0.25, ge=0)
     events_keepalive_s: float = Field(15.0, gt=0)
+    #: Denoised previews kept (one per job, film version and exposure; GET /jobs/{id}/denoised.png).
+    denoise_cache_images: int = Field(64, ge=1)
 
     @classmethod
     def from_env(cls, **overrides) -> "Settings":

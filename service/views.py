@@ -1,6 +1,7 @@
 """Job records -> the public JobView."""
 from __future__ import annotations
 
+from . import denoise
 from .jobs import FINISHED, Job, eta_seconds
 from .schemas import JobView, Progress
 
@@ -18,6 +19,7 @@ def job_view(job: Job) -> JobView:
         fraction += (tiles_done / tiles_total) * job.pass_spp / spp_target
     elapsed = rec["elapsed_s"]
     base = f"/jobs/{rec['id']}"
+    denoised = {"image_denoised_png": f"{base}/denoised.png"} if denoise.available() else {}
     return JobView(
         id=rec["id"], name=rec["name"], status=rec["status"], priority=rec["priority"],
         progress=Progress(passes_done=rec["passes_done"], passes_total=rec["passes_total"],
@@ -34,5 +36,5 @@ def job_view(job: Job) -> JobView:
         updated_at=rec["updated_at"],
         links={"self": base, "image_exr": f"{base}/image.exr", "image_png": f"{base}/image.png",
                "events": f"{base}/events", "convergence_csv": f"{base}/convergence.csv",
-               "convergence_json": f"{base}/convergence.json", "scene": f"{base}/scene.json"})
+               "convergence_json": f"{base}/convergence.json", "scene": f"{base}/scene.json", **denoised})
 

@@ -135,9 +135,9 @@ export function progressBar(fraction, el = null) {
 }
 
 /** The job's current PNG: a URL that changes when a pass lands (the server revalidates by ETag). */
-export function imageUrl(jobId, passes, exposure = 0) {
+export function imageUrl(jobId, passes, exposure = 0, denoised = false) {
   const q = new URLSearchParams({ exposure: String(exposure), pass: String(passes) });
-  return `/jobs/${encodeURIComponent(jobId)}/image.png?${q}`;
+  return `/jobs/${encodeURIComponent(jobId)}/${denoised ? "denoised" : "image"}.png?${q}`;
 }
 
 export const FINISHED = new Set(["done", "failed", "canceled"]);

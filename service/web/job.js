@@ -6,7 +6,7 @@ import { drawConvergence } from "./plot.js";
 const jobId = decodeURIComponent(location.pathname.split("/").filter(Boolean).pop());
 const base = `/jobs/${encodeURIComponent(jobId)}`;
 const $ = (id) => document.getElementById(id);
-const img = $("image"), exposure = $("exposure");
+const img = $("image"), exposure = $("exposure"), denoise = $("denoise");
 /** Exposure is a viewing preference: it stays when the page (or another job's) is reopened. */
 const EXPOSURE_KEY = "paintfarm.exposure";
 
@@ -34,13 +34,22 @@ function loadImage() {
   if (!job || job.progress.passes_done < 1) return;
   // Load off-screen and swap when decoded, so the picture never blanks between passes.
   const next = new Image();
-  const url = imageUrl(jobId, job.progress.passes_done, exposure.value);
+  const denoised = denoise.checked && Boolean(job.links.image_denoised_png);
+  const url = imageUrl(jobId, job.progress.passes_done, exposure.value, denoised);
   next.onload = () => {
     img.src = url;
     img.hidden = false;
     img.dataset.passes = String(job.progress.passes_done);
     img.dataset.exposure = exposure.value;
+    img.dataset.denoised = String(denoised);
+    $("denoised-mark").hidden = !denoised;
     $("image-placeholder").hidden = true;
+  };
+  next.onerror = () => {
+    if (!denoised) return;
+    denoise.checked = false;
+    showError("job-error", "the denoised preview could not be made; showing the render");
+    loadImage();
   };
   next.src = url;
 }
@@ -71,6 +80,7 @@ function show(view) {
     ` · ${p.spp_done} / ${p.spp_target} spp${tiles}` +
     (view.status === "running" || view.status === "queued" ? ` · ETA ${fmtSeconds(view.eta_s)}` : "");
   $("cancel").hidden = FINISHED.has(view.status);
+  $("denoise-toggle").hidden = !view.links.image_denoised_png;
 
   const dl = $("stats");
   dl.replaceChildren();
@@ -124,6 +134,11 @@ exposure.addEventListener("input", () => {
 $("exposure-reset").addEventListener("click", () => {
   exposure.value = "0";
   exposure.dispatchEvent(new Event("input"));
+});
+
+denoise.addEventListener("change", () => {
+  if (!denoise.checked) $("job-error").hidden = true;
+  loadImage();
 });
 
 $("cancel").addEventListener("click", async () => {

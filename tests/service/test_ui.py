@@ -115,6 +115,16 @@ def test_submit_watch_it_converge_and_finish(server, page):
         assert page.get_attribute(link, "href") == f"/jobs/{job_id}/{path}"
     page.click("#exposure-reset")
 
+    # The denoised preview is marked as such while shown; the downloads stay the raw film.
+    if job["links"].get("image_denoised_png"):
+        page.check("#denoise")
+        page.wait_for_function("document.getElementById('image').dataset.denoised === 'true'")
+        assert "/denoised.png?" in page.get_attribute("#image", "src")
+        expect(page.locator("#denoised-mark")).to_be_visible()
+        assert page.get_attribute("#dl-exr", "href") == f"/jobs/{job_id}/image.exr"
+        page.uncheck("#denoise")
+        expect(page.locator("#denoised-mark")).to_be_hidden()
+
 
 def test_invalid_scene_shows_field_errors_and_keeps_the_editor(server, page):
     page.goto("/ui/submit")
