@@ -31,7 +31,10 @@ def test_denoised_preview_is_closer_to_the_converged_image(server, tmp_path):
         a, b = png_pixels(raw.content, tmp_path, "raw"), png_pixels(den.content, tmp_path, "den")
         assert a.shape == b.shape == ref.shape == (48, 64, 3)
         # 4 spp against 1024 spp: the denoiser removes most of the difference.
-        assert np.mean((b - ref) ** 2) < 0.5 * np.mean((a - ref) ** 2)
+        mse_raw, mse_denoised = np.mean((a - ref) ** 2), np.mean((b - ref) ** 2)
+        print(f"MSE to 1024 spp: raw {mse_raw:.2g}, denoised {mse_denoised:.2g}, "
+              f"{mse_raw / mse_denoised:.1f}x lower")
+        assert mse_denoised < 0.5 * mse_raw
         # The EXR stays the film's own estimate.
         assert c.get(f"/jobs/{noisy['id']}/image.exr").headers.get("x-paintfarm-denoised") is None
         assert c.get("/jobs/0000/denoised.png").status_code == 404
