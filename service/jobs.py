@@ -217,7 +217,10 @@ class JobManager:
             self.version += 1
             listeners = list(self._listeners)
         for callback in listeners:
-            callback()
+            try:
+                callback()
+            except Exception:  # a watcher's failure must never fail the job that changed
+                pass
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
         with job.updated:

@@ -31,18 +31,20 @@ def compact_view(job) -> dict:
 async def list_events(manager: Manager, settings: SettingsDep):
     """Server-Sent Events for every job: `job` (its compact view) whenever one changes or
     appears, `deleted` when one goes. Fetch GET /jobs on open for the snapshot."""
-    loop = asyncio.get_running_loop()
-    woken = asyncio.Event()
-
-    def wake() -> None:  # called from whichever thread changed a job
-        loop.call_soon_threadsafe(woken.set)
-
-    manager.add_listener(wake)
-    seen = {job.id: job.version for job in manager.list()}
-
     async def stream():
+        loop = asyncio.get_running_loop()
+        woken = asyncio.Event()
+
+        def wake() -> None:  # called from whichever thread changed a job
+            try:
+                loop.call_soon_threadsafe(woken.set)
+            except RuntimeError:  # the loop closed (service stopping): nobody is listening
+                pass
+
+        manager.add_listener(wake)
+        seen = {job.id: job.version for job in manager.list()}
         try:
-            # An event at once: EventSource reports "open" only when the first bytes arrive.
+            # Bytes at once: EventSource reports "open" only when the first ones arrive.
             yield "retry: 1000\n: connected\n\n"
             while True:
                 try:
