@@ -16,7 +16,7 @@ import numpy as np
 
 from tracer import encode_image
 
-from .jobs import Job, JobConflict
+from .jobs import JobManager
 
 
 def available() -> bool:
@@ -35,27 +35,25 @@ class Denoiser:
         self._size = cache_images
         self._lock = threading.Lock()
 
-    def png(self, job: Job, exposure: float) -> tuple[bytes, str, float]:
+    def png(self, manager: JobManager, job_id: str, exposure: float) -> tuple[bytes, str, float]:
         """(PNG bytes, ETag, Last-Modified time) of the job's current image, denoised."""
         if not available():
             raise DenoiseUnavailable("the pyoidn package is not installed "
                                      "(pip install 'paintfarm[denoise]')")
-        with job.lock:
-            if job.film is None or job.record["passes_done"] == 0:
-                raise JobConflict(f"job {job.id} has no image yet: its first pass is not done")
-            version, modified = job.film_version, job.record["image_at"]
-            key = (job.id, version, exposure)
-            with self._lock:
-                if key in self._cache:
-                    self._cache.move_to_end(key)
-                    return self._cache[key], self._etag(key), modified
-            linear = job.film.image().astype(np.float32)
+        key = (job_id, manager.get(job_id).film_version, exposure)
+        with self._lock:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+                data, modified = self._cache[key]
+                return data, self._etag(key), modified
+        linear, version, modified = manager.linear_image(job_id)
         import pyoidn
         # HDR mode: radiance is linear and unbounded; OIDN wants it non-negative.
         clean = pyoidn.denoise(np.ascontiguousarray(np.maximum(linear, 0.0)), hdr=True)
         data = encode_image(clean, "png", exposure)
+        key = (job_id, version, exposure)
         with self._lock:
-            self._cache[key] = data
+            self._cache[key] = (data, modified)
             while len(self._cache) > self._size:
                 self._cache.popitem(last=False)
         return data, self._etag(key), modified

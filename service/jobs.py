@@ -15,6 +15,8 @@ import uuid
 from dataclasses import dataclass, field
 from enum import Enum
 
+import numpy as np
+
 from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     pass_schedule, tile_grid, warm_up)
 from workers.passes import run_passes
@@ -200,6 +202,15 @@ class JobManager:
                 job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
             return job.image_cache[key], etag, job.record["image_at"]
+
+    def linear_image(self, job_id: str) -> tuple[np.ndarray, int, float]:
+        """(mean linear radiance as float32, film version, time it landed) of the job's current
+        film: what a derived preview (service.denoise) starts from."""
+        job = self.get(job_id)
+        with job.lock:
+            if job.film is None or job.record["passes_done"] == 0:
+                raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
+            return job.film.image().astype(np.float32), job.film_version, job.record["image_at"]
 
     def add_listener(self, callback) -> None:
         """Call `callback()` (from whichever thread made the change) whenever any job changes.

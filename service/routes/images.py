@@ -21,7 +21,7 @@ def _image(manager, job_id: str, fmt: str, exposure: float, if_none_match: str |
         if encode is None:
             data, etag, modified = manager.image(job_id, fmt, exposure)
         else:
-            data, etag, modified = encode(manager.get(job_id), exposure)
+            data, etag, modified = encode(manager, job_id, exposure)
     except JobNotFound:
         raise HTTPException(404, [f"path.id: no job {job_id!r}"]) from None
     except JobConflict as err:

@@ -1,12 +1,12 @@
 // /ui/batches: every batch, newest first; refetched (at most every 2 s) while jobs change.
-import { api, badge, fmtTime, h, liveStream, progressBar, showError, throttle } from "./common.js";
+import { apiList, badge, fmtTime, h, liveStream, progressBar, showError, throttle } from "./common.js";
 
 const REFETCH_MS = 2000;
 
 async function refetch() {
   let list;
   try {
-    list = await api("/batches");
+    list = await apiList("/batches");
   } catch (err) {
     // 404: this service has no batches.
     showError("list-error", err.status === 404 ? "This service has no batches (GET /batches: 404)." : err);

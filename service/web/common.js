@@ -11,8 +11,9 @@ export class ApiError extends Error {
   }
 }
 
-export async function api(path, options = {}) {
+async function request(path, options = {}) {
   const init = { ...options, headers: { Accept: "application/json", ...(options.headers || {}) } };
+  if (token()) init.headers.Authorization = `Bearer ${token()}`;
   if (options.json !== undefined) {
     init.method = init.method || "POST";
     init.body = JSON.stringify(options.json);
@@ -22,9 +23,65 @@ export async function api(path, options = {}) {
   const text = await r.text();
   let body = null;
   try { body = text ? JSON.parse(text) : null; } catch { body = { errors: [text.slice(0, 300)] }; }
+  if (r.status === 401) askForToken(body);
   if (!r.ok) throw new ApiError(r.status, body);
-  return body;
+  return { body, response: r };
 }
+
+export async function api(path, options = {}) {
+  return (await request(path, options)).body;
+}
+
+/** Most items a page loads from a paginated list (GET /jobs follows `Link: rel="next"`). */
+const LIST_CAP = 2000;
+
+/** A whole list, following `Link: <...>; rel="next"` pages where the API paginates. */
+export async function apiList(path) {
+  const items = [];
+  let next = path;
+  while (next && items.length < LIST_CAP) {
+    const { body, response } = await request(next);
+    items.push(...body);
+    const link = response.headers.get("Link") || "";
+    const m = link.match(/<([^>]+)>\s*;\s*rel="?next"?/);
+    next = m ? m[1] : null;
+  }
+  return items;
+}
+
+// --- tokens ---------------------------------------------------------------------------------------
+// Without tokens (the default) none of this shows. With them, the token is kept in this browser:
+// fetch() sends it as a Bearer header; <img> and EventSource, which cannot set headers, send it
+// as the cookie the service reads for GET requests.
+const TOKEN_KEY = "paintfarm.token", TOKEN_COOKIE = "paintfarm_token";
+
+export function token() { return localStorage.getItem(TOKEN_KEY) || ""; }
+
+function setToken(value) {
+  if (value) localStorage.setItem(TOKEN_KEY, value); else localStorage.removeItem(TOKEN_KEY);
+  document.cookie = value ? `${TOKEN_COOKIE}=${encodeURIComponent(value)}; path=/; SameSite=Strict`
+                          : `${TOKEN_COOKIE}=; path=/; max-age=0; SameSite=Strict`;
+}
+
+function askForToken(body) {
+  if (document.getElementById("token-form")) return;
+  const input = h("input", { type: "password", id: "token-input", placeholder: "pf_…", autocomplete: "off" });
+  const why = (body && body.errors && body.errors[0]) || "this service needs a token";
+  const form = h("form.panel.token-form", { id: "token-form", onsubmit: (e) => {
+    e.preventDefault(); setToken(input.value.trim()); location.reload();
+  } }, h("strong", {}, "Token needed: "), h("span.muted", {}, why), " ", input, " ",
+     h("button.primary", { type: "submit" }, "Use token"));
+  document.querySelector("main").prepend(form);
+}
+
+function showTokenState() {
+  if (!token()) return;
+  const live = document.getElementById("live");
+  if (!live) return;
+  live.after(h("button.link", { id: "forget-token", title: "remove the token from this browser",
+                                 onclick: () => { setToken(""); location.reload(); } }, "forget token"));
+}
+showTokenState();
 
 /**
  * An EventSource that calls onOpen on every (re)connect, so the page refetches its snapshot:

@@ -1,5 +1,5 @@
 // /ui/: the job list, newest first, live over GET /events (snapshot from GET /jobs on each open).
-import { api, badge, fmtSeconds, fmtTime, h, imageUrl, liveStream, progressBar, showError } from "./common.js";
+import { apiList, badge, fmtSeconds, fmtTime, h, imageUrl, liveStream, progressBar, showError } from "./common.js";
 
 const jobs = new Map();   // id -> the newest view seen (by updated_at)
 const rows = new Map();   // id -> its <tr>
@@ -76,7 +76,7 @@ function update(view) {
 
 async function refetch() {
   try {
-    const list = await api("/jobs");
+    const list = await apiList("/jobs");
     const ids = new Set(list.map((j) => j.id));
     for (const id of [...jobs.keys()]) if (!ids.has(id)) { jobs.delete(id); rows.delete(id); }
     list.forEach(merge);
