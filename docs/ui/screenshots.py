@@ -91,7 +91,10 @@ def shoot(server: Server) -> None:
         if batch:
             page.goto(f"/ui/batches/{batch['id']}")
             page.wait_for_selector("#grid .cell")
-            time.sleep(6)  # some students done, some rendering
+            deadline = time.time() + 90  # some students done, some still rendering
+            while time.time() < deadline and c.get(f"/batches/{batch['id']}").json()["counts"]["done"] < 3:
+                time.sleep(0.5)
+            time.sleep(1.5)
             page.screenshot(path=OUT / "batch.png", full_page=True)
         browser.close()
     for j in c.get("/jobs").json():

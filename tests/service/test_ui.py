@@ -248,3 +248,9 @@ def test_batch_page_shows_one_cell_per_submission(server, page):
     page.click('.cell[data-student="ada"]')
     page.wait_for_url("**/ui/jobs/*")
     expect(page.locator("#status .badge")).to_have_text("done")
+
+    # The list of batches links to it.
+    page.goto("/ui/batches")
+    link = page.locator(f'tr[data-id="{batch_id}"] a')
+    expect(link).to_have_text("ui class")
+    assert link.get_attribute("href") == f"/ui/batches/{batch_id}"
