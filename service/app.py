@@ -9,7 +9,7 @@ from . import errors
 from .config import Settings
 from .denoise import Denoiser
 from .jobs import JobManager
-from .routes import events, health, images, jobs, ui
+from .routes import denoised, events, health, images, jobs, ui
 from .store import Store
 
 
@@ -45,6 +45,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(images.router)
     app.include_router(health.router)
+    app.include_router(denoised.router)
     app.include_router(events.router)
     ui.install(app)
     return app

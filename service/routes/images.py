@@ -1,13 +1,11 @@
-"""/jobs/{id}/image.exr and image.png: the current progressive image, with conditional GET; and
-denoised.png, its denoised preview (service.denoise)."""
+"""/jobs/{id}/image.exr and image.png: the current progressive image, with conditional GET."""
 from __future__ import annotations
 
 from email.utils import formatdate
 from typing import Annotated
 
-from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Header, HTTPException, Query, Response
 
-from ..denoise import DenoiseUnavailable
 from ..deps import Manager
 from ..jobs import JobConflict, JobNotFound
 
@@ -15,19 +13,15 @@ router = APIRouter(prefix="/jobs", tags=["images"])
 MEDIA = {"exr": "image/x-exr", "png": "image/png"}
 
 
-def _image(manager, job_id: str, fmt: str, exposure: float, if_none_match: str | None,
-           encode=None, extra_headers: dict | None = None) -> Response:
+def _image(manager, job_id: str, fmt: str, exposure: float, if_none_match: str | None) -> Response:
     try:
-        if encode is None:
-            data, etag, modified = manager.image(job_id, fmt, exposure)
-        else:
-            data, etag, modified = encode(manager, job_id, exposure)
+        data, etag, modified = manager.image(job_id, fmt, exposure)
     except JobNotFound:
         raise HTTPException(404, [f"path.id: no job {job_id!r}"]) from None
     except JobConflict as err:
         raise HTTPException(409, [f"image: {err}"], headers={"Retry-After": "1"}) from None
     headers = {"ETag": etag, "Last-Modified": formatdate(modified, usegmt=True),
-               "Cache-Control": "no-cache", **(extra_headers or {})}
+               "Cache-Control": "no-cache"}
     if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
         return Response(status_code=304, headers=headers)
     return Response(data, media_type=MEDIA[fmt], headers=headers)
@@ -46,17 +40,3 @@ def image_png(job_id: str, manager: Manager,
               if_none_match: Annotated[str | None, Header()] = None):
     """Display image: 2^exposure, sRGB, 8-bit PNG."""
     return _image(manager, job_id, "png", exposure, if_none_match)
-
-
-@router.get("/{job_id}/denoised.png", responses={200: {"content": {"image/png": {}}}})
-def image_denoised_png(job_id: str, manager: Manager, request: Request,
-                       exposure: Annotated[float, Query(ge=-40, le=40, allow_inf_nan=False)] = 0.0,
-                       if_none_match: Annotated[str | None, Header()] = None):
-    """A denoised preview (Intel Open Image Denoise), for looking only: never in the EXR, the
-    plain PNG or any error figure. 501 where the optional pyoidn package is not installed."""
-    try:
-        return _image(manager, job_id, "png", exposure, if_none_match,
-                      encode=request.app.state.denoiser.png,
-                      extra_headers={"X-Paintfarm-Denoised": "oidn"})
-    except DenoiseUnavailable as err:
-        raise HTTPException(501, [f"denoise: {err}"]) from None
