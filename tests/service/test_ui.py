@@ -182,6 +182,20 @@ def test_cancel_from_the_job_page(server, page):
         assert c.get(f"/jobs/{job['id']}").json()["stop_reason"] == "canceled"
 
 
+def test_job_page_shows_the_scene_warnings(server, page):
+    scene = room(16, 16, spp=4, russian_roulette={"mode": "fixed", "start_depth": 5,
+                                                  "stop_probability": 0.1})
+    scene["materials"]["wall"]["albedo"] = [0.98, 0.98, 0.98]
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": scene}).json()
+        assert job["warnings"]
+        page.goto(f"/ui/jobs/{job['id']}")
+        expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+        expect(page.locator("#warnings li")).to_have_count(len(job["warnings"]))
+        expect(page.locator("#warnings")).to_contain_text("infinite variance")
+        expect(page.locator("#invalid-panel")).to_be_hidden()  # no invalid samples here
+
+
 def test_job_list_updates_live(server, page):
     page.goto("/ui/")
     expect(page.locator("#live")).to_have_attribute("data-state", "on")
