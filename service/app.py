@@ -9,7 +9,8 @@ from . import errors
 from .config import Settings
 from .denoise import Denoiser
 from .jobs import JobManager
-from .routes import denoised, events, health, images, jobs, ui
+from .batches import BatchManager
+from .routes import batches, denoised, events, health, images, jobs, ui
 from .store import Store
 
 
@@ -29,9 +30,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         backend = make_backend(settings)
         store = Store(settings.data_dir)
         app.state.manager = JobManager(settings, backend, store)
+        app.state.batches = BatchManager(settings, app.state.manager, store)
         try:
             yield
         finally:
+            app.state.batches.shutdown()
             app.state.manager.shutdown()
             backend.shutdown()
             store.close()
@@ -44,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     app.include_router(jobs.router)
     app.include_router(images.router)
+    app.include_router(batches.router)
     app.include_router(health.router)
     app.include_router(denoised.router)
     app.include_router(events.router)
