@@ -57,12 +57,6 @@ def shoot(server: Server) -> None:
                                     "target_error": 0.001, "tile_size": 32}).json()
     wait_job(c, running["id"], check=lambda j: j["progress"]["passes_done"] >= 8)
 
-    batch = None
-    if c.get("/batches").status_code != 404:
-        subs = [{"student": s, "scene": variant(i, 96, 72, 256)} for i, s in enumerate(STUDENTS)]
-        subs.append({"student": "bobby", "scene": {**room(64, 48), "objects": [{"type": "cube"}]}})
-        batch = c.post("/batches", json={"name": "Rendering 101, assignment 2", "submissions": subs}).json()
-
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox"])
         page = browser.new_page(viewport=VIEWPORT, base_url=server.url)
@@ -77,6 +71,13 @@ def shoot(server: Server) -> None:
         time.sleep(1.5)
         page.screenshot(path=OUT / "job.png", full_page=True)
         c.post(f"/jobs/{running['id']}/cancel")
+
+        batch = None
+        if c.get("/batches").status_code != 404:
+            subs = [{"student": s, "scene": variant(i, 96, 72, 256)} for i, s in enumerate(STUDENTS)]
+            subs.append({"student": "bobby", "scene": {**room(64, 48), "objects": [{"type": "cube"}]}})
+            batch = c.post("/batches", json={"name": "Rendering 101, assignment 2",
+                                             "submissions": subs}).json()
 
         page.goto("/ui/submit")
         scene = room(64, 48, spp=16)

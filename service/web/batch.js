@@ -1,7 +1,7 @@
 // /ui/batches/{id}: the class's contact sheet as a live grid, and the sortable report table.
 // Live: GET /events tells which jobs changed; a cell's image and bar follow its job at once, and
 // the batch (GET /batches/{id}) is refetched at most once a second for the table and counts.
-import { api, badge, FINISHED, fmtNumber, fmtRate, fmtSeconds, h, imageUrl, liveStream, progressBar,
+import { api, badge, fmtNumber, fmtRate, fmtSeconds, h, imageUrl, liveStream, progressBar,
          showError, throttle } from "./common.js";
 
 const batchId = decodeURIComponent(location.pathname.split("/").filter(Boolean).pop());
@@ -9,6 +9,10 @@ const base = `/batches/${encodeURIComponent(batchId)}`;
 const $ = (id) => document.getElementById(id);
 const BATCH_FINISHED = new Set(["done", "canceled"]);
 const REFETCH_MS = 1000;
+/** A submission's row changes after its job (grading, report files) with no job event to tell:
+ *  while the batch runs, it is also refetched this often. */
+const BATCH_POLL_MS = 3000;
+let pollTimer = null;
 
 let batch = null, stream = null;
 const cells = new Map();     // student -> cell element
@@ -130,9 +134,16 @@ async function refetch() {
     batch = await api(base);
     $("batch-error").hidden = true;
     render();
-    if (BATCH_FINISHED.has(batch.status) && stream) { stream.close(); stream = null; }
+    clearTimeout(pollTimer);
+    if (BATCH_FINISHED.has(batch.status)) {
+      if (stream) { stream.close(); stream = null; }
+    } else {
+      pollTimer = setTimeout(refetchSoon, BATCH_POLL_MS);
+    }
   } catch (err) {
     showError("batch-error", err.status === 404 && !batch ? `GET ${base}: 404, ${err.message}` : err);
+    clearTimeout(pollTimer);
+    if (batch) pollTimer = setTimeout(refetchSoon, BATCH_POLL_MS);  // e.g. the service restarting
   }
 }
 const refetchSoon = throttle(refetch, REFETCH_MS);
@@ -141,8 +152,10 @@ function onJob(view) {
   if (!batch) return;
   const row = batch.submissions.find((r) => r.job_id === view.id);
   if (row) {
+    // The job's image and bar at once; the status stays the batch's (a submission is done once
+    // its report is written, a little after its job).
     jobViews.set(view.id, view);
-    cellFor({ ...row, status: FINISHED.has(view.status) || view.status === "running" ? view.status : row.status });
+    cellFor(row);
   }
   refetchSoon();
 }
