@@ -12,10 +12,11 @@ from . import errors
 from .auth import TokenStore
 from .body_limit import BodyLimit
 from .config import Settings
+from .denoise import Denoiser
 from .jobs import JobManager
 from .batches import BatchManager
 from .quotas import RateLimiter
-from .routes import batches, health, images, jobs
+from .routes import batches, denoised, events, health, images, jobs, ui
 from .scene_schema import openapi_components
 from .store import Store
 
@@ -85,6 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.tokens = TokenStore(settings.data_dir)
     app.state.rate_limiter = RateLimiter(settings)
+    app.state.denoiser = Denoiser(settings.denoise_cache_images)
     errors.install(app)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, drain=settings.max_drain_bytes,
                        upload_limit=settings.batch_max_upload_bytes)
@@ -92,5 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(images.router)
     app.include_router(batches.router)
     app.include_router(health.router)
+    app.include_router(denoised.router)
+    app.include_router(events.router)
+    ui.install(app)
     app.openapi = lambda: _openapi(app)
     return app

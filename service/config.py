@@ -63,6 +63,12 @@ class Settings(BaseModel):
     prewarm: bool = True
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
+    #: GET /events (the web pages' live job list): a burst of changes within this many seconds
+    #: becomes one event per job, and a comment line keeps an idle stream open this often.
+    events_coalesce_s: float = Field(0.25, ge=0)
+    events_keepalive_s: float = Field(15.0, gt=0)
+    #: Denoised previews kept (one per job, film version and exposure; GET /jobs/{id}/denoised.png).
+    denoise_cache_images: int = Field(64, ge=1)
 
     # Batches (service/submissions.py, service/batches.py): caps on what one upload may hold.
     #: Upload size of POST /batches (a zip of submissions); other bodies keep max_body_bytes.

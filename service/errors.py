@@ -32,6 +32,7 @@ DESCRIPTIONS = {
          "PAINTFARM_BATCH_MAX_UPLOAD_BYTES)",
     422: "Invalid input: each error names the field and the rule",
     429: "Over a quota or the rate limit: the error names it, Retry-After says when to retry",
+    501: "Not available on this installation (the optional package it needs is missing)",
 }
 
 

@@ -16,6 +16,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     parse_scene, pass_schedule, tile_grid, warm_up)
 from workers.passes import run_passes
@@ -82,6 +84,10 @@ class JobManager:
         self._stopping = threading.Event()
         self._threads: dict[str, threading.Thread] = {}
         self._fairness = 0
+        #: Bumps whenever any job changes, appears or goes (the list-wide event stream's clock).
+        self.version = 0
+        self._listeners: set = set()
+        self._listeners_lock = threading.Lock()
         for record in store.load_all():
             self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
@@ -152,6 +158,7 @@ class JobManager:
             self._jobs[job_id] = job
         self.store.save(record)
         self._wake.set()
+        self._bump()
         return job
 
     def get(self, job_id: str) -> Job:
@@ -182,6 +189,7 @@ class JobManager:
         with self._lock:
             self._jobs.pop(job_id, None)
         self.store.delete(job_id)
+        self._bump()
 
     def image(self, job_id: str, fmt: str, exposure: float) -> tuple[bytes, str, float]:
         """(file bytes, ETag, Last-Modified time) of the job's current image."""
@@ -195,13 +203,42 @@ class JobManager:
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
             return job.image_cache[key], etag, job.record.image_at
 
-    def film_image(self, job_id: str):
-        """The job's current linear image (H x W x 3 float32), or None before its first pass."""
+    def linear_image(self, job_id: str) -> tuple[np.ndarray, int, float]:
+        """(mean linear radiance as float32, film version, time it landed) of the job's current
+        film: what a derived preview (service.denoise) or a batch's grading starts from."""
         job = self.get(job_id)
         with job.lock:
             if job.film is None or job.record.passes_done == 0:
-                return None
-            return job.film.image()
+                raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
+            return job.film.image().astype(np.float32), job.film_version, job.record.image_at
+
+    def film_image(self, job_id: str) -> np.ndarray | None:
+        """The job's current linear image (H x W x 3 float32), or None before its first pass."""
+        try:
+            return self.linear_image(job_id)[0]
+        except JobConflict:
+            return None
+
+    def add_listener(self, callback) -> None:
+        """Call `callback()` (from whichever thread made the change) whenever any job changes.
+        Callbacks, not a Condition to wait on: an event stream per browser tab must not hold a
+        thread of the request pool while it waits."""
+        with self._listeners_lock:
+            self._listeners.add(callback)
+
+    def remove_listener(self, callback) -> None:
+        with self._listeners_lock:
+            self._listeners.discard(callback)
+
+    def _bump(self) -> None:
+        with self._listeners_lock:
+            self.version += 1
+            listeners = list(self._listeners)
+        for callback in listeners:
+            try:
+                callback()
+            except Exception:  # a watcher's failure must never fail the job that changed
+                pass
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
         with job.updated:
@@ -250,12 +287,15 @@ class JobManager:
                     continue  # every POST wakes us: sort a long queue only when a slot is free
                 queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
                                 key=lambda j: (-j.record.priority, j.record.created_at))
-                for job in queued[:max(free, 0)]:
+                started = queued[:max(free, 0)]
+                for job in started:
                     job.record.status = JobStatus.running
                     t = threading.Thread(target=self._run, args=(job,), name=f"job-{job.id}",
                                          daemon=True)
                     self._threads[job.id] = t
                     t.start()
+            for job in started:
+                self._changed(job)  # now running: tell watchers before the kernel compiles
 
     def _changed(self, job: Job, persist: bool = False) -> None:
         job.record.updated_at = _now()
@@ -270,6 +310,7 @@ class JobManager:
                 loop.call_soon_threadsafe(_wake, future)
             except RuntimeError:  # that loop is closed: its stream is gone
                 pass
+        self._bump()
 
     def _finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
         rec = job.record

@@ -4,7 +4,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Response
 from pydantic import TypeAdapter
@@ -128,6 +128,12 @@ def delete_job(job_id: str, manager: Manager, caller: CallerDep):
 async def convergence_json(job_id: str, manager: Manager, caller: CallerDep):
     """The film's own error estimate after each pass."""
     return JSONBytes(_curve.dump_json(list(job_for(manager, job_id, caller).record.convergence)))
+
+
+@router.get("/{job_id}/scene.json", response_model=dict[str, Any], responses=error_responses(404))
+async def scene_json(job_id: str, manager: Manager, caller: CallerDep):
+    """The job's scene, as validated (defaults filled in): what `paintfarm render` replays."""
+    return job_for(manager, job_id, caller).record.scene
 
 
 @router.get("/{job_id}/convergence.csv", response_class=CSVResponse,

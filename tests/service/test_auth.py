@@ -128,3 +128,21 @@ def test_a_students_flood_does_not_delay_another_student(make_server):
         assert flood_spp < 3 * done["progress"]["spp_done"], flood_spp
         for j in many:
             c.post(f"/jobs/{j}/cancel", headers=bearer(flood))
+
+
+def test_the_list_wide_event_stream_shows_a_student_only_its_own_jobs(make_server):
+    server = make_server(workers=1)
+    alice = token(server.data_dir, "add", "alice", "--role", "student")
+    bob = token(server.data_dir, "add", "bob", "--role", "student")
+    with server.client() as c, c.stream("GET", "/events", params={"token": alice}) as stream:
+        lines = stream.iter_lines()
+        assert next(lines).startswith("retry:")
+        theirs = c.post("/jobs", json={"scene": room(8, 8, spp=1)}, headers=bearer(bob)).json()
+        mine = c.post("/jobs", json={"scene": room(8, 8, spp=1)}, headers=bearer(alice)).json()
+        seen = set()
+        for line in lines:
+            if line.startswith("data:"):
+                seen.add(json.loads(line[5:])["id"])
+                if mine["id"] in seen:
+                    break
+    assert mine["id"] in seen and theirs["id"] not in seen
