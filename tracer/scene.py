@@ -367,6 +367,13 @@ def format_errors(err: ValidationError) -> list[str]:
         rule = _RULES.get(e["type"])
         msg = rule.format(**e.get("ctx", {})) if rule else e["msg"].removeprefix("Value error, ")
         path = error_path(e["loc"])
+        if e["type"] == "union_tag_invalid":
+            # pydantic's "Input tag 'cube' found using 'type' does not match ...": say it as a rule
+            # of the field the user wrote.
+            ctx = e.get("ctx", {})
+            field = str(ctx.get("discriminator", "type")).strip("'")
+            path = ".".join(filter(None, (path, field)))
+            msg = f"unknown {field} {ctx.get('tag')!r} (expected one of {ctx.get('expected_tags')})"
         named = _SELF_NAMED.match(msg) if e["type"] == "value_error" else None
         if named:
             head, msg = named.groups()
