@@ -20,11 +20,12 @@ from workers import LocalPool
 from workers.farm import render_progressive, warm_pool
 
 #: (name, scene file, render overrides). The lecture's own algorithm, then one change at a time
-#: from the default (halton, cosine, throughput roulette, exact Fresnel, nee).
+#: from the default (sobol, cosine, throughput roulette, exact Fresnel, nee).
 CONFIGS = [
     ("lecture (smallpaint_lecture.json)", "smallpaint_lecture.json", {}),
-    ("default: halton, cosine, nee", None, {}),
+    ("default: sobol, cosine, nee", None, {}),
     ("sampler random", None, {"sampler": "random"}),
+    ("sampler halton", None, {"sampler": "halton"}),
     ("sampler painterly (biased)", None, {"sampler": "painterly"}),
     ("uniform hemisphere", None, {"diffuse_sampling": "uniform"}),
     ("path (no NEE)", None, {"integrator": "path"}),

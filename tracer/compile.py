@@ -78,7 +78,7 @@ def _camera(scene: Scene) -> np.ndarray:
 
 
 _SAMPLER = {"random": codes.SAMPLER_RANDOM, "halton": codes.SAMPLER_HALTON,
-            "painterly": codes.SAMPLER_PAINTERLY}
+            "painterly": codes.SAMPLER_PAINTERLY, "sobol": codes.SAMPLER_SOBOL}
 _DIFFUSE = {"cosine": codes.DIFFUSE_COSINE, "uniform": codes.DIFFUSE_UNIFORM}
 _ROULETTE = {"throughput": codes.ROULETTE_THROUGHPUT, "fixed": codes.ROULETTE_FIXED}
 

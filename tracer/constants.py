@@ -29,9 +29,9 @@ DIM_BSDF_U = 0        # direction, first coordinate
 DIM_BSDF_V = 1        # direction, second coordinate
 DIM_BSDF_CHOICE = 2   # reflect-or-refract at glass
 DIM_ROULETTE = 3      # Russian roulette
-DIM_LIGHT_CHOICE = 4  # which light next-event estimation samples
-DIM_LIGHT_U = 5
-DIM_LIGHT_V = 6
+DIM_LIGHT_U = 4       # light sample, first coordinate
+DIM_LIGHT_V = 5       # (U and V share a dimension pair: the Sobol' sampler stratifies pairs)
+DIM_LIGHT_CHOICE = 6  # which light next-event estimation samples
 
 #: Halton uses one prime base per dimension for this many dimensions (~30 bounces); deeper
 #: dimensions fall back to the pseudo-random sampler, as pbrt's Halton does past its table.

@@ -158,6 +158,7 @@ class Camera(_Strict):
 
 
 class Sampler(str, Enum):
+    sobol = "sobol"          # Owen-scrambled Sobol', padded by dimension pairs (kernels/sobol.py)
     random = "random"        # pseudo-random, a hash of (seed, pixel, sample, dimension)
     halton = "halton"        # Halton, a prime base per dimension, randomised per pixel
     painterly = "painterly"  # the lecture's correlated Halton, for its look (biased)
@@ -191,7 +192,7 @@ class Render(_Strict):
     height: int = Field(256, ge=1)
     spp: int = Field(64, ge=1)
     seed: int = Field(0, ge=0, lt=2**63)
-    sampler: Sampler = Sampler.halton
+    sampler: Sampler = Sampler.sobol
     diffuse_sampling: DiffuseSampling = DiffuseSampling.cosine
     russian_roulette: RussianRoulette = RussianRoulette()
     #: Most segments one path may have.

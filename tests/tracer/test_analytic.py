@@ -11,7 +11,7 @@ EMITTER = {"type": "diffuse", "albedo": 0.0, "emission": [2.0, 3.0, 5.0]}
 
 
 @pytest.mark.parametrize("albedo", [0.5, 0.9, 0.99])
-@pytest.mark.parametrize("sampler", ["random", "halton"])
+@pytest.mark.parametrize("sampler", ["random", "halton", "sobol"])
 def test_white_furnace(albedo, sampler):
     film = render(furnace(albedo, emission=0.5, sampler=sampler, spp=64))
     expected = 0.5 / (1.0 - albedo)

@@ -52,7 +52,7 @@ def test_nee_is_left_out_without_emissive_spheres():
     assert compile_scene(load_scene()).features.nee
 
 
-@pytest.mark.parametrize("sampler", ["random", "halton"])
+@pytest.mark.parametrize("sampler", ["random", "halton", "sobol"])
 @pytest.mark.parametrize("integrator", ["nee", "path"])
 def test_estimated_error_is_honest(sampler, integrator):
     """The film's own relMSE estimate agrees with the true error (measured against the Mitsuba

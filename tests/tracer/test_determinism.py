@@ -22,7 +22,7 @@ def _same(a, b):
     assert np.array_equal(a.image(), b.image())
 
 
-@pytest.mark.parametrize("sampler", ["random", "halton", "painterly"])
+@pytest.mark.parametrize("sampler", ["sobol", "random", "halton", "painterly"])
 def test_tile_size_and_pass_split_do_not_change_a_bit(sampler):
     sc = _room(sampler)
     reference = render(sc, tile_size=64)
@@ -40,8 +40,8 @@ def test_seed_changes_the_image():
 
 
 def test_worker_count_does_not_change_a_bit():
-    compiled = compile_scene(_room("halton", w=48, h=32, spp=4))
-    reference = render(_room("halton", w=48, h=32, spp=4))
+    compiled = compile_scene(_room("sobol", w=48, h=32, spp=4))
+    reference = render(_room("sobol", w=48, h=32, spp=4))
     for workers, tile in ((1, 16), (2, 8), (2, 48)):
         pool = LocalPool(workers)
         try:

@@ -101,7 +101,7 @@ def _keys(seed, pixel, sample):
     return pk, np.uint64(sample_key(pk, sample))
 
 
-@pytest.mark.parametrize("sampler", [codes.SAMPLER_RANDOM, codes.SAMPLER_HALTON])
+@pytest.mark.parametrize("sampler", [codes.SAMPLER_RANDOM, codes.SAMPLER_HALTON, codes.SAMPLER_SOBOL])
 def test_samplers_uniform_in_every_dimension(sampler):
     # Over pixels, any one sample of any dimension is uniform: what makes the estimate unbiased.
     n = 4096

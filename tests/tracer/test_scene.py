@@ -39,7 +39,7 @@ BAD = [
     ({"render": {"width": 0}}, "render.width: must be >= 1"),
     ({"render": {"height": -4}}, "render.height: must be >= 1"),
     ({"render": {"spp": 0}}, "render.spp: must be >= 1"),
-    ({"render": {"sampler": "sobol"}}, "render.sampler"),
+    ({"render": {"sampler": "stratified"}}, "render.sampler"),
     ({"render": {"russian_roulette": {"stop_probability": 1.0}}},
      "render.russian_roulette.stop_probability: must be < 1"),
     ({"render": {"extra": 1}}, "render.extra: unknown field"),

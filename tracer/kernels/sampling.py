@@ -1,6 +1,7 @@
 """Sample generators. A sample value depends only on (seed, pixel, sample index, dimension), so
 images do not depend on tiling, worker count or finishing order (pbrt-v4's StartPixelSample).
 
+- sobol (the default): Owen-scrambled Sobol' padded by dimension pairs; see kernels/sobol.py.
 - random: SplitMix64 outputs. The state for a (pixel, sample) is a hash of both; dimension d is
   the (d+1)-th output of that stream, computed directly (SplitMix64 is counter-based).
 - halton: the radical inverse in the d-th prime base of the sample index, shifted per pixel and
@@ -16,6 +17,7 @@ import numpy as np
 from .. import constants as C
 from . import codes
 from .jit import kernel
+from .sobol import sobol_dim
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -95,6 +97,8 @@ def radical_inverse(base, index):
 @kernel
 def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
     """Dimension dim of sample sample_index of the pixel whose hash is pix_key; in [0, 1)."""
+    if sampler == codes.SAMPLER_SOBOL:
+        return sobol_dim(pix_key, sample_index, dim)
     if sampler == codes.SAMPLER_RANDOM or (sampler == codes.SAMPLER_HALTON
                                            and dim >= C.HALTON_DIMENSIONS):
         return random_dim(smp_key, dim)
@@ -107,3 +111,4 @@ def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
             x -= 1.0
         return min(x, C.ONE_MINUS_EPSILON)
     return radical_inverse(PAINTERLY_BASES[dim & 1], sample_index + 1 + (dim >> 1))
+
