@@ -17,7 +17,7 @@ def make_backend(settings: Settings):
         from workers.dask import DaskPool
         return DaskPool(settings.scheduler)
     from workers import LocalPool
-    return LocalPool(settings.workers)
+    return LocalPool(settings.workers, nice=settings.worker_nice)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

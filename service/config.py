@@ -40,6 +40,10 @@ class Settings(BaseModel):
     #: At start-up, compile (or load) the kernels of the built-in scenes in the background: most
     #: course scenes use the same features as the room, so their first preview comes fast.
     prewarm: bool = True
+    #: Niceness added to local worker processes: renders run at a lower CPU priority than the
+    #: service process, so the API and the pass engine stay responsive while renders saturate
+    #: the cores (0 turns it off; see README "Service" for the measured latency).
+    worker_nice: int = Field(10, ge=0, le=19)
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import multiprocessing as mp
+import os
 import threading
 import traceback
 from concurrent.futures import Future
@@ -33,7 +34,11 @@ class TaskFailed(RuntimeError):
     """The task raised an exception in the worker; the message holds its traceback."""
 
 
-def _worker_main(conn) -> None:
+def _worker_main(conn, nice: int = 0) -> None:
+    if nice:
+        # Renders saturate the cores; a lower priority leaves the API and the pass engine (in
+        # the parent) the CPU they need to answer at once, at no cost to throughput when idle.
+        os.nice(nice)
     while True:
         try:
             task = conn.recv()
@@ -48,18 +53,22 @@ def _worker_main(conn) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, nice: int = 0):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.process = ctx.Process(target=_worker_main, args=(child, nice), daemon=True)
         self.process.start()
         child.close()
         self.job = None  # (future, task, attempts) while busy
 
 
 class LocalPool:
-    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS):
+    def __init__(self, workers: int, max_attempts: int = DEFAULT_MAX_ATTEMPTS, nice: int = 0):
+        """nice: added to each worker process's niceness (0 to 19: lower CPU priority)."""
         if workers < 1:
             raise ValueError("workers: must be >= 1")
+        if not 0 <= nice <= 19:
+            raise ValueError("nice: must be between 0 and 19")
+        self._nice = nice
         self._ctx = mp.get_context("spawn")  # no fork of a threaded server process
         self._max_attempts = max_attempts
         self._lock = threading.Lock()
@@ -67,7 +76,7 @@ class LocalPool:
         self._seq = itertools.count()
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
         self._closed = False
-        self._workers = [_Worker(self._ctx) for _ in range(workers)]
+        self._workers = [_Worker(self._ctx, self._nice) for _ in range(workers)]
         self.crashes = 0
         self._thread = threading.Thread(target=self._supervise, name="pool-supervisor", daemon=True)
         self._thread.start()
@@ -147,7 +156,7 @@ class LocalPool:
         dead = self._workers[i]
         self.crashes += 1
         dead.conn.close()
-        self._workers[i] = _Worker(self._ctx)
+        self._workers[i] = _Worker(self._ctx, self._nice)
         if dead.job is None:
             return
         key, future, task, attempts = dead.job
