@@ -79,7 +79,7 @@ def cmd_batch(args) -> None:
         _fail([f"SUBMISSIONS: {source} does not exist"])
     state = Path(tempfile.mkdtemp(prefix="paintfarm-batch-"))
     settings = Settings.from_env(data_dir=state, workers=args.workers, prewarm=False)
-    pool = LocalPool(settings.workers)
+    pool = LocalPool(settings.workers, nice=settings.worker_nice)
     store = Store(state)
     jobs = JobManager(settings, pool, store)
     batches = BatchManager(settings, jobs, store)

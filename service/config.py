@@ -47,9 +47,6 @@ class Settings(BaseModel):
     #: GET /jobs pages: items per page unless ?limit= says, and the most ?limit= may ask.
     page_limit_default: int = Field(50, ge=1)
     page_limit_max: int = Field(500, ge=1)
-    #: Niceness of local worker processes: renders yield the CPU to the API, so requests are
-    #: answered promptly while the workers saturate the cores (0 keeps the service's priority).
-    worker_nice: int = Field(10, ge=0, le=19)
 
     #: Progressive passes: the first has this many spp (a fast preview), each next one grows by
     #: pass_growth up to pass_max_spp.
@@ -61,6 +58,10 @@ class Settings(BaseModel):
     #: At start-up, compile (or load) the kernels of the built-in scenes in the background: most
     #: course scenes use the same features as the room, so their first preview comes fast.
     prewarm: bool = True
+    #: Niceness added to local worker processes: renders run at a lower CPU priority than the
+    #: service process, so the API and the pass engine stay responsive while renders saturate
+    #: the cores (0 turns it off; see README "Service" for the measured latency).
+    worker_nice: int = Field(10, ge=0, le=19)
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8
     #: GET /events (the web pages' live job list): a burst of changes within this many seconds

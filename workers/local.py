@@ -42,6 +42,8 @@ class TaskFailed(RuntimeError):
 
 def _worker_main(conn, nice: int = 0) -> None:
     if nice:
+        # Renders saturate the cores; a lower priority leaves the API and the pass engine (in
+        # the parent) the CPU they need to answer at once, at no cost to throughput when idle.
         try:
             os.nice(nice)
         except OSError:  # not permitted here: run at the same priority
@@ -79,9 +81,12 @@ class LocalPool:
                  ship_scenes_once: bool = True, nice: int = 0):
         """ship_scenes_once: send each compiled scene to a worker once and then refer to it by
         key (False sends it with every tile, as before; for measuring the difference). nice:
-        added to the workers' CPU niceness, so the API stays responsive while they render."""
+        added to each worker process's niceness (0 to 19: lower CPU priority), so the API stays
+        responsive while they render."""
         if workers < 1:
             raise ValueError("workers: must be >= 1")
+        if not 0 <= nice <= 19:
+            raise ValueError("nice: must be between 0 and 19")
         self._ship_once = ship_scenes_once
         self._nice = nice
         self._share = FairShare()

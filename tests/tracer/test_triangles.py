@@ -112,12 +112,17 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
 
 
 def test_scenes_without_triangles_render_bit_identical_to_before():
-    """tests/data/no_triangles_base.npz was rendered by the commit before triangles
-    (6bd3630) with the same settings."""
+    """tests/data/no_triangles_base.npz was rendered by the commit before triangles (6bd3630)
+    with the same settings, and the triangle work matched it bit for bit. The Sobol' work then
+    moved next-event estimation's light sample onto one dimension pair, which changes Halton's
+    NEE images by design: the file was rendered again right after that merge (halton, whose
+    default it was at 6bd3630), so it keeps guarding sphere scenes against unintended change."""
     base = np.load(DATA / "no_triangles_base.npz")
     for key in base.files:
         name, integrator = key.split(":")
         d = load_scene(name).model_dump(mode="json")
+        if load_scene(name).render.sampler.value == "sobol":
+            d["render"]["sampler"] = "halton"  # the scene left it to the default of 6bd3630
         d["render"].update(width=48, height=48, spp=8, integrator=integrator)
         compiled = compile_scene(parse_scene(d))
         assert not compiled.features.triangles and not compiled.features.bvh
