@@ -26,7 +26,7 @@ EXAMPLES = 8
 SEED = 11
 
 
-def test_schemathesis_finds_no_contract_failures(make_server):
+def test_schemathesis_finds_no_contract_failures(make_server, tmp_path):
     server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
                                          "PAINTFARM_PREWARM": "false"})
     staff = token(server.data_dir, "add", "fuzz", "--role", "staff")  # auth on: ignored_auth applies
@@ -35,7 +35,7 @@ def test_schemathesis_finds_no_contract_failures(make_server):
          "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events",
          "-H", f"Authorization: Bearer {staff}", "-n", str(EXAMPLES), "--seed", str(SEED),
          "-w", "1", "--request-timeout", "30", "--no-color"],
-        capture_output=True, text=True, timeout=400)
+        capture_output=True, text=True, timeout=400, cwd=tmp_path)  # its .schemathesis cache
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-6000:]
     assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
