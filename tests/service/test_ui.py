@@ -225,8 +225,6 @@ def test_batch_page_shows_one_cell_per_submission(server, page):
     students = {"ada": room(32, 24, spp=16), "grace": room(24, 24, spp=16),
                 "zoë": room(16, 16, spp=16), "broken": {**room(16, 16), "objects": [{"type": "cube"}]}}
     with server.client() as c:
-        if c.get("/batches").status_code == 404:
-            pytest.skip("needs the /batches API (issue 8)")
         r = c.post("/batches", json={"name": "ui class", "submissions": [
             {"student": s, "scene": scene} for s, scene in students.items()]})
         assert r.status_code == 202, r.text
