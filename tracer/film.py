@@ -59,9 +59,9 @@ class Film:
     def variance_of_mean(self, independent_samples: bool = True) -> np.ndarray:
         """Per-pixel, per-channel variance of the mean image.
 
-        independent_samples: from the second moment (pseudo-random samples). Otherwise (Halton,
-        whose samples within a pixel are correlated) from the two independently randomised halves:
-        Var[(A + B) / 2] ~ (A - B)^2 / 4, which is honest for any randomised QMC.
+        independent_samples: from the second moment (pseudo-random samples). Otherwise (Sobol',
+        Halton, whose samples within a pixel are correlated) from the two independently
+        randomised halves: Var[(A + B) / 2] ~ (A - B)^2 / 4, honest for any randomised QMC.
         """
         s = self.state
         n = s.count[..., None].astype(np.float64)

@@ -60,6 +60,13 @@ def test_every_prefix_of_each_half_is_a_net(pair):
     assert not _is_net(np.random.default_rng(1).random((64, 2)))
 
 
+def test_in_range_at_any_sample_index():
+    pk = _pix(1, 2)
+    for s in (0, 1, 2**32 - 1, 2**32, 2**53 + 1, 2**62, 2**63 - 1):
+        for dim in (0, 1, 2, 3, 511):
+            assert 0.0 <= sobol_dim(pk, s, dim) < 1.0
+
+
 def test_halves_are_scrambled_independently():
     pk = _pix(3, 99)
     even, odd = _points(pk, 0, range(0, 64, 2)), _points(pk, 0, range(1, 64, 2))

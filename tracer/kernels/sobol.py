@@ -89,12 +89,6 @@ def nested_hash(v, seed):
 
 
 @kernel
-def owen_scramble(x, seed):
-    """Nested uniform scrambling of the binary fraction x (digit 1 is the top bit)."""
-    return reverse_bits(nested_hash(reverse_bits(x), seed))
-
-
-@kernel
 def superset_xor(i):
     """Bit m of the result is the XOR of the bits k of i with k & m == m."""
     i ^= (i >> SH1) & M0
