@@ -9,7 +9,7 @@
 # depth 5 in both); paintfarm's rays/s is printed beside it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-SHARED=${SHARED:-../shared}
+SHARED=${SHARED:-$([ -d ../shared ] && echo ../shared || echo ../../shared)}  # /work/shared
 MIVENV=${MITSUBA_VENV:-/tmp/mitsuba-venv}
 [ -x "$MIVENV/bin/python" ] || { python3 -m venv "$MIVENV" && "$MIVENV/bin/pip" install -q mitsuba numpy; }
 PY=${PYTHON:-.venv/bin/python}
