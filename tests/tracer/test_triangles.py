@@ -112,8 +112,8 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
 
 
 def test_scenes_without_triangles_render_bit_identical_to_before():
-    """tests/data/no_triangles_base.npz was rendered by the commit before triangles
-    (6bd3630) with the same settings."""
+    """tests/data/no_triangles_base.npz was rendered by the commit before triangles (6bd3630)
+    with the same settings (tests/data/make_no_triangles_base.py)."""
     base = np.load(DATA / "no_triangles_base.npz")
     for key in base.files:
         name, integrator = key.split(":")
