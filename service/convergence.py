@@ -59,7 +59,8 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
         for name, scene_file, overrides in configs:
             data = load_scene(scene_file or scene_path).model_dump(mode="json")
             data["render"].update(overrides, width=ref.shape[1], height=ref.shape[0], spp=max_spp)
-            scene = parse_scene(data, base_dir=scene_file_path(scene_file or scene_path).resolve().parent)
+            folder = scene_file_path(scene_file or scene_path).resolve().parent
+            scene = parse_scene(data, base_dir=folder)
             compiled = compile_scene(scene)
             warm_up(compiled)
             warm_pool(pool, compiled)

@@ -15,5 +15,6 @@ from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile
 
 __all__ = ["CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
-           "load_scene", "parse_scene", "scene_path", "inline_meshes", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
-           "render_tile", "tile_grid", "warm_up", "Replay", "replay", "closest_hits"]
+           "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
+           "render_tile", "tile_grid", "warm_up", "Replay", "replay",
+           "scene_path", "inline_meshes", "closest_hits"]
