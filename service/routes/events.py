@@ -1,7 +1,7 @@
 """GET /events: one Server-Sent Events stream for the whole job list (the web pages' live view).
 
-A `job` event carries a job's compact view (the JobView without its growing lists) each time the
-job changes; `deleted` carries {"id"} of a job that went. Nothing is replayed: a client fetches
+A `job` event carries a job's compact view (its JobSummary less the lists a row does not show)
+each time the job changes; `deleted` carries {"id"} of a job that went. Nothing is replayed: a client fetches
 GET /jobs when the stream opens (and on every reconnect) and applies the events after it, keeping
 the newer of two views of a job by `updated_at`.
 """
@@ -10,27 +10,40 @@ from __future__ import annotations
 import asyncio
 import json
 
-from fastapi import APIRouter
-from fastapi.responses import StreamingResponse
+from fastapi import APIRouter, Depends
 
+from ..auth import CallerDep, get_caller
 from ..deps import Manager, SettingsDep
-from ..views import job_view
+from ..errors import error_responses
+from ..media import EventStreamResponse
+from ..views import job_summary
 
-router = APIRouter(tags=["jobs"])
+router = APIRouter(tags=["jobs"], dependencies=[Depends(get_caller)],
+                   responses=error_responses(401, 429))
 
-#: JobView fields left out of the list-wide events: they grow with the job, and a list row does
-#: not show them (the job's own stream, /jobs/{id}/events, carries everything).
-HEAVY_FIELDS = {"convergence", "invalid_sample_records", "warnings", "links"}
+#: JobSummary fields left out of the list-wide events: a list row does not show them (the job's
+#: own stream, /jobs/{id}/events, carries everything).
+HEAVY_FIELDS = {"invalid_sample_records", "warnings", "links"}
+
+_EVENT = {"type": "object", "required": ["event", "data"], "properties": {
+    "event": {"type": "string", "enum": ["job", "deleted"]},
+    "data": {"type": "string", "contentMediaType": "application/json",
+             "description": "job: the JobSummary less invalid_sample_records, warnings and "
+                            "links; deleted: {\"id\"}"}}}
 
 
 def compact_view(job) -> dict:
-    return job_view(job).model_dump(mode="json", exclude=HEAVY_FIELDS)
+    return job_summary(job).model_dump(mode="json", exclude=HEAVY_FIELDS)
 
 
-@router.get("/events")
-async def list_events(manager: Manager, settings: SettingsDep):
-    """Server-Sent Events for every job: `job` (its compact view) whenever one changes or
-    appears, `deleted` when one goes. Fetch GET /jobs on open for the snapshot."""
+@router.get("/events", response_class=EventStreamResponse,
+            responses={200: {"content": {"text/event-stream": {"schema": _EVENT}},
+                             "description": "`event: job` whenever a job changes or appears, "
+                                            "`event: deleted` when one goes"}})
+async def list_events(manager: Manager, settings: SettingsDep, caller: CallerDep):
+    """Server-Sent Events for every job the caller may see: `job` (its compact view) whenever one
+    changes or appears, `deleted` when one goes. Nothing is replayed: fetch GET /jobs on every
+    (re)connect for the snapshot. Browsers' EventSource cannot send headers: pass ?token=."""
     async def stream():
         loop = asyncio.get_running_loop()
         woken = asyncio.Event()
@@ -42,7 +55,10 @@ async def list_events(manager: Manager, settings: SettingsDep):
                 pass
 
         manager.add_listener(wake)
-        seen = {job.id: job.version for job in manager.list()}
+        def visible() -> dict:
+            return {job.id: job for job in manager.list() if caller.may_see(job.record.owner)}
+
+        seen = {job_id: job.version for job_id, job in visible().items()}
         try:
             # Bytes at once: EventSource reports "open" only when the first ones arrive.
             yield "retry: 1000\n: connected\n\n"
@@ -55,7 +71,7 @@ async def list_events(manager: Manager, settings: SettingsDep):
                 # Coalesce a burst of tile updates into one event per job.
                 await asyncio.sleep(settings.events_coalesce_s)
                 woken.clear()
-                jobs = {job.id: job for job in manager.list()}
+                jobs = visible()
                 for job_id, job in jobs.items():
                     if seen.get(job_id) != job.version:
                         seen[job_id] = job.version
@@ -66,5 +82,4 @@ async def list_events(manager: Manager, settings: SettingsDep):
         finally:
             manager.remove_listener(wake)
 
-    return StreamingResponse(stream(), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache"})
+    return EventStreamResponse(stream(), headers={"Cache-Control": "no-cache"})

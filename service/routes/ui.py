@@ -5,11 +5,13 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-from fastapi import APIRouter, FastAPI, HTTPException
+from fastapi import APIRouter, FastAPI
 from fastapi.responses import FileResponse, PlainTextResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from tracer import builtin_scenes
+
+from ..errors import ApiError
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 #: Pages and assets change with the service, not with the job: let the browser revalidate.
@@ -61,8 +63,8 @@ def batch_page(batch_id: str):
 def example_scene(name: str):
     """A built-in scene file as written (the submit page's "load example")."""
     if name not in builtin_scenes():
-        raise HTTPException(404, [f"path.name: no built-in scene {name!r} "
-                                  f"(there are: {', '.join(builtin_scenes())})"])
+        raise ApiError(404, f"path.name: no built-in scene {name!r} "
+                            f"(there are: {', '.join(builtin_scenes())})")
     text = (files("tracer.scenes") / name).read_text()
     return PlainTextResponse(text, media_type="application/json", headers=NO_CACHE)
 

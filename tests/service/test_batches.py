@@ -281,3 +281,22 @@ def test_killed_service_finishes_the_batch_with_every_submission_once(make_serve
 
 def read_csv_text(content: bytes) -> list[dict]:
     return list(csv.DictReader(io.StringIO(content.decode("utf-8-sig"))))
+
+
+def test_batches_are_for_staff_tokens_and_their_jobs_are_the_staff_s(make_server):
+    from tests.service.test_auth import bearer, token
+    server = make_server(workers=1)
+    staff = token(server.data_dir, "add", "prof", "--role", "staff")
+    student = token(server.data_dir, "add", "sam", "--role", "student")
+    with server.client() as c:
+        body = {"submissions": [{"student": "a", "scene": room(16, 16, spp=2)}]}
+        assert c.post("/batches", json=body).status_code == 401
+        r = c.post("/batches", json=body, headers=bearer(student))
+        assert r.status_code == 403 and r.json()["detail"][0]["field"] == "authorization"
+        b = c.post("/batches", json=body, headers=bearer(staff)).json()
+        assert b["owner"] == "prof"
+        assert c.get(f"/batches/{b['id']}", headers=bearer(student)).status_code == 403
+        assert c.get(f"/batches/{b['id']}/report.csv", headers=bearer(student)).status_code == 403
+        job_id = b["submissions"][0]["job_id"]
+        assert c.get(f"/jobs/{job_id}", headers=bearer(staff)).json()["owner"] == "prof"
+        assert c.get(f"/jobs/{job_id}", headers=bearer(student)).status_code == 404
