@@ -24,4 +24,5 @@ async function refetch() {
   }));
 }
 
+refetch();
 liveStream("/events", { onOpen: refetch, events: { job: throttle(refetch, REFETCH_MS) } });

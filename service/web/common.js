@@ -63,7 +63,10 @@ function setToken(value) {
                           : `${TOKEN_COOKIE}=; path=/; max-age=0; SameSite=Strict`;
 }
 
+let tokenNeeded = false;
+
 function askForToken(body) {
+  tokenNeeded = true;
   if (document.getElementById("token-form")) return;
   const input = h("input", { type: "password", id: "token-input", placeholder: "pf_…", autocomplete: "off" });
   const why = (body && body.errors && body.errors[0]) || "this service needs a token";
@@ -101,7 +104,8 @@ export function liveStream(url, { onOpen, events }) {
     }
     source.onerror = () => {
       setLiveState(false);
-      if (source.readyState === EventSource.CLOSED) setTimeout(open, RECONNECT_MS);
+      // Closed for good (a non-200 answer): try again later, unless a token is needed first.
+      if (source.readyState === EventSource.CLOSED && !tokenNeeded) setTimeout(open, RECONNECT_MS);
     };
     source.addEventListener("open", () => setLiveState(true));
   };

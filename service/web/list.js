@@ -87,6 +87,8 @@ async function refetch() {
   }
 }
 
+// The snapshot now and on every (re)connect of the stream (an answer of 401 asks for a token).
+refetch();
 liveStream("/events", {
   onOpen: refetch,
   events: {

@@ -1,7 +1,10 @@
 """GET /events: the list-wide event stream the job list page follows."""
 import json
 
+import httpx
+
 from tests.service.conftest import room
+from tests.service.test_auth import bearer, token
 
 
 def read_events(lines, until):
@@ -36,3 +39,19 @@ def test_events_follow_every_job_until_deleted(server):
 
         assert c.delete(f"/jobs/{job['id']}").status_code == 204
         read_events(lines, lambda e, d: e == "deleted" and d == {"id": job["id"]})
+
+
+def test_events_show_a_student_only_their_own_jobs(make_server):
+    server = make_server(workers=1)
+    alice, bob = (token(server.data_dir, "add", name, "--role", "student") for name in ("alice", "bob"))
+    with httpx.Client(base_url=server.url, headers=bearer(bob), timeout=30) as c, \
+            c.stream("GET", "/events") as stream:
+        lines = stream.iter_lines()
+        next(lines)
+        theirs = c.post("/jobs", json={"scene": room(16, 16, spp=4)}, headers=bearer(alice)).json()
+        mine = c.post("/jobs", json={"scene": room(16, 16, spp=4)}).json()
+        events = read_events(lines, lambda e, d: d.get("id") == mine["id"] and d["status"] == "done")
+        # Alice's job changed first and throughout, yet none of it reached Bob's stream.
+        assert {d["id"] for _, d in events} == {mine["id"]} and theirs["id"] != mine["id"]
+        assert all(d["owner"] == "bob" for _, d in events)
+    assert httpx.get(f"{server.url}/events").status_code == 401

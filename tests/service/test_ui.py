@@ -5,9 +5,11 @@ import json
 import os
 from pathlib import Path
 
+import httpx
 import pytest
 
-from tests.service.conftest import room, wait_job
+from tests.service.conftest import room
+from tests.service.test_auth import bearer, token
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the test extra installs playwright")
 expect = sync_api.expect
@@ -268,3 +270,48 @@ def test_batch_page_shows_one_cell_per_submission(server, page):
     link = page.locator(f'tr[data-id="{batch_id}"] a')
     expect(link).to_have_text("ui class")
     assert link.get_attribute("href") == f"/ui/batches/{batch_id}"
+
+
+def test_pages_with_tokens(make_server, browser):
+    server = make_server(workers=1)
+    alice, bob = (token(server.data_dir, "add", name, "--role", "student") for name in ("alice", "bob"))
+    with httpx.Client(base_url=server.url, timeout=30) as c:
+        hers = c.post("/jobs", json={"scene": room(16, 16, spp=4), "name": "hers"},
+                      headers=bearer(alice)).json()
+        context = browser.new_context(viewport=VIEWPORT, base_url=server.url)
+        page = context.new_page()
+        errors = []
+        page.on("pageerror", lambda err: errors.append(str(err)))
+        # No token yet: the page asks for one (401), then keeps it in this browser.
+        page.goto("/ui/")
+        page.fill("#token-input", bob)
+        page.click("#token-form button")
+        expect(page.locator("#live")).to_have_attribute("data-state", "on")
+        expect(page.locator("#forget-token")).to_be_visible()
+        # Bob's own job arrives live (the event stream takes the token as a cookie) with its
+        # thumbnail; Alice's, older, never shows.
+        his = c.post("/jobs", json={"scene": room(16, 16, spp=4), "name": "his"},
+                     headers=bearer(bob)).json()
+        row = page.locator(f'tr[data-id="{his["id"]}"]')
+        expect(row.locator(".badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+        expect(row).to_contain_text("bob")  # the owner column shows once owners exist
+        page.wait_for_function(f"""(() => {{ const i = document.querySelector('tr[data-id="{his["id"]}"] img');
+                                   return i && i.complete && i.naturalWidth === 16; }})()""")
+        expect(page.locator(f'tr[data-id="{hers["id"]}"]')).to_have_count(0)
+        assert page.locator("tbody tr").count() == 1
+        # A change (POST) carries the token as a Bearer header.
+        page.goto("/ui/submit")
+        page.fill("#scene", json.dumps(room(16, 16, spp=4)))
+        page.fill("#name", "submitted by bob")
+        page.click("#submit")
+        page.wait_for_url("**/ui/jobs/*")
+        expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+        job_id = page.url.rsplit("/", 1)[1]
+        assert c.get(f"/jobs/{job_id}", headers=bearer(bob)).json()["owner"] == "bob"
+        # Another student's job page is a 404, as for any unknown id.
+        page.goto(f"/ui/jobs/{hers['id']}")
+        expect(page.locator("#job-error")).to_contain_text("no job")
+        page.click("#forget-token")
+        expect(page.locator("#token-form")).to_be_visible()
+        context.close()
+        assert errors == []
