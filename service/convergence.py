@@ -22,11 +22,12 @@ from workers import LocalPool
 from workers.farm import render_progressive, warm_pool
 
 #: (name, scene file, render overrides). The lecture's own algorithm, then one change at a time
-#: from the default (halton, cosine, throughput roulette, exact Fresnel, nee).
+#: from the default (sobol, cosine, throughput roulette, exact Fresnel, nee).
 CONFIGS = [
     ("lecture (smallpaint_lecture.json)", "smallpaint_lecture.json", {}),
-    ("default: halton, cosine, nee", None, {}),
+    ("default: sobol, cosine, nee", None, {}),
     ("sampler random", None, {"sampler": "random"}),
+    ("sampler halton", None, {"sampler": "halton"}),
     ("sampler painterly (biased)", None, {"sampler": "painterly"}),
     ("uniform hemisphere", None, {"diffuse_sampling": "uniform"}),
     ("path (no NEE)", None, {"integrator": "path"}),
@@ -59,7 +60,8 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
         for name, scene_file, overrides in configs:
             data = load_scene(scene_file or scene_path).model_dump(mode="json")
             data["render"].update(overrides, width=ref.shape[1], height=ref.shape[0], spp=max_spp)
-            scene = parse_scene(data, base_dir=scene_file_path(scene_file or scene_path).resolve().parent)
+            folder = scene_file_path(scene_file or scene_path).resolve().parent
+            scene = parse_scene(data, base_dir=folder)
             compiled = compile_scene(scene)
             warm_up(compiled)
             warm_pool(pool, compiled)

@@ -203,22 +203,21 @@ class JobManager:
             etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
             return job.image_cache[key], etag, job.record.image_at
 
-    def film_image(self, job_id: str):
-        """The job's current linear image (H x W x 3 float32), or None before its first pass."""
-        job = self.get(job_id)
-        with job.lock:
-            if job.film is None or job.record.passes_done == 0:
-                return None
-            return job.film.image()
-
     def linear_image(self, job_id: str) -> tuple[np.ndarray, int, float]:
         """(mean linear radiance as float32, film version, time it landed) of the job's current
-        film: what a derived preview (service.denoise) starts from."""
+        film: what a derived preview (service.denoise) or a batch's grading starts from."""
         job = self.get(job_id)
         with job.lock:
             if job.film is None or job.record.passes_done == 0:
                 raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
             return job.film.image().astype(np.float32), job.film_version, job.record.image_at
+
+    def film_image(self, job_id: str) -> np.ndarray | None:
+        """The job's current linear image (H x W x 3 float32), or None before its first pass."""
+        try:
+            return self.linear_image(job_id)[0]
+        except JobConflict:
+            return None
 
     def add_listener(self, callback) -> None:
         """Call `callback()` (from whichever thread made the change) whenever any job changes.

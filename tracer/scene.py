@@ -265,6 +265,7 @@ class Camera(_Strict):
 
 
 class Sampler(str, Enum):
+    sobol = "sobol"          # Owen-scrambled Sobol', padded by dimension pairs (kernels/sobol.py)
     random = "random"        # pseudo-random, a hash of (seed, pixel, sample, dimension)
     halton = "halton"        # Halton, a prime base per dimension, randomised per pixel
     painterly = "painterly"  # the lecture's correlated Halton, for its look (biased)
@@ -298,7 +299,7 @@ class Render(_Strict):
     height: int = Field(256, ge=1)
     spp: int = Field(64, ge=1)
     seed: int = Field(0, ge=0, lt=2**63)
-    sampler: Sampler = Sampler.halton
+    sampler: Sampler = Sampler.sobol
     diffuse_sampling: DiffuseSampling = DiffuseSampling.cosine
     russian_roulette: RussianRoulette = RussianRoulette()
     #: Most segments one path may have.
@@ -367,6 +368,13 @@ def format_errors(err: ValidationError) -> list[str]:
         rule = _RULES.get(e["type"])
         msg = rule.format(**e.get("ctx", {})) if rule else e["msg"].removeprefix("Value error, ")
         path = error_path(e["loc"])
+        if e["type"] == "union_tag_invalid":
+            # pydantic's "Input tag 'cube' found using 'type' does not match ...": say it as a rule
+            # of the field the user wrote.
+            ctx = e.get("ctx", {})
+            field = str(ctx.get("discriminator", "type")).strip("'")
+            path = ".".join(filter(None, (path, field)))
+            msg = f"unknown {field} {ctx.get('tag')!r} (expected one of {ctx.get('expected_tags')})"
         named = _SELF_NAMED.match(msg) if e["type"] == "value_error" else None
         if named:
             head, msg = named.groups()

@@ -16,18 +16,13 @@ from .images import _declared
 from .jobs import job_for
 
 router = APIRouter(prefix="/jobs", tags=["images"], dependencies=[Depends(get_caller)],
-                   responses=error_responses(401, 404, 422, 429))
-_UNAVAILABLE = {501: {"description": "The optional pyoidn package is not installed",
-                      "content": {"application/json": {
-                          "schema": {"$ref": "#/components/schemas/ErrorBody"}}}}}
+                   responses=error_responses(401, 404, 422, 429, 501))
 
 
 @router.get("/{job_id}/denoised.png", response_class=PNGResponse,
-            responses={**_declared("image/png", "Denoised preview, 8-bit sRGB PNG"), **_UNAVAILABLE})
-def image_denoised_png(job_id: str, manager: Manager, caller: CallerDep, request: Request,
-                       exposure: Annotated[float, Query(ge=-40, le=40, allow_inf_nan=False,
-                                                        description="stops: the image is scaled "
-                                                                    "by 2^exposure")] = 0.0,
+            responses=_declared("image/png", "Denoised display image, 8-bit sRGB PNG (a preview)"))
+def image_denoised_png(job_id: str, manager: Manager, request: Request, caller: CallerDep,
+                       exposure: Annotated[float, Query(ge=-40, le=40, allow_inf_nan=False)] = 0.0,
                        if_none_match: Annotated[str | None, Header()] = None):
     """A denoised preview (Intel Open Image Denoise), for looking only: never in the EXR, the
     plain PNG or any error figure. 501 where the optional pyoidn package is not installed."""

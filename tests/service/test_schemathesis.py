@@ -11,7 +11,7 @@ Not applied, and why:
     must be non-zero, width x height must stay under the pixel limit, a cursor must be one the
     service gave out. The schema states each of these in its descriptions.
   - GET /jobs/{id}/events is left out of the run: a stream lasts as long as its job, and these
-    jobs never start. test_contract checks its events against the declared schema on a job
+    jobs never start. GET /events (every job's changes) lasts as long as the client listens. test_contract checks its events against the declared schema on a job
     that finishes.
 """
 import subprocess
@@ -26,16 +26,16 @@ EXAMPLES = 8
 SEED = 11
 
 
-def test_schemathesis_finds_no_contract_failures(make_server):
+def test_schemathesis_finds_no_contract_failures(make_server, tmp_path):
     server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
                                          "PAINTFARM_PREWARM": "false"})
     staff = token(server.data_dir, "add", "fuzz", "--role", "staff")  # auth on: ignored_auth applies
     run = subprocess.run(
         [str(SCHEMATHESIS), "run", f"{server.url}/openapi.json", "--checks", "all",
-         "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events",
+         "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events", "--exclude-path", "/events",
          "-H", f"Authorization: Bearer {staff}", "-n", str(EXAMPLES), "--seed", str(SEED),
          "-w", "1", "--request-timeout", "30", "--no-color"],
-        capture_output=True, text=True, timeout=400)
+        capture_output=True, text=True, timeout=400, cwd=tmp_path)  # its .schemathesis cache
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-6000:]
     assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
