@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tracer import (Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
+from tracer import (DEFAULT_SCENE, Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     parse_scene, pass_schedule, tile_grid, warm_up)
 from workers.passes import run_passes
 
@@ -97,7 +97,9 @@ class JobManager:
 
     @staticmethod
     def _prewarm() -> None:
-        for name in builtin_scenes():
+        # The room first: most course scenes share its features, and Numba compiles one kernel
+        # at a time per process, so a job's first compile waits behind whatever prewarm is on.
+        for name in sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE):
             try:
                 warm_up(compile_scene(load_scene(name)))
             except Exception:  # a cache that cannot be written only costs speed later

@@ -9,11 +9,11 @@ from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
 from .rays import closest_hits
 from .replay import Replay, replay
-from .scene import (Scene, SceneError, builtin_scenes, error_path, inline_meshes, load_scene, parse_scene,
+from .scene import (DEFAULT_SCENE, Scene, SceneError, builtin_scenes, error_path, inline_meshes, load_scene, parse_scene,
                     scene_path)
 from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile_grid, warm_up
 
-__all__ = ["CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
+__all__ = ["DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
            "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
            "render_tile", "tile_grid", "warm_up", "Replay", "replay",

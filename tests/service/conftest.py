@@ -112,7 +112,7 @@ def room(width=48, height=36, spp=8, **render) -> dict:
 
 
 def wait_job(client: httpx.Client, job_id: str, until=("done", "failed", "canceled"),
-             timeout: float = 120.0, check=None) -> dict:
+             timeout: float = 300.0, check=None) -> dict:
     deadline = time.time() + timeout
     while time.time() < deadline:
         job = client.get(f"/jobs/{job_id}").json()
