@@ -280,11 +280,13 @@ class BatchManager:
         # Persist the batch (with every job id) before its jobs exist: a restart in between
         # creates the missing jobs under the same ids, never a second copy.
         self.store.save_batch(batch_id, record.created_at, record.model_dump_json())
-        with self._lock:
-            self._batches[batch_id] = batch
-        for sub, prep, job_id in jobs:
-            self._submit_job(batch, sub.student, prep, job_id)
-        self._write_invalid_rows(batch)
+        # Held while the jobs are made: the watcher must not look for a job not yet created.
+        with batch.lock:
+            with self._lock:
+                self._batches[batch_id] = batch
+            for sub, prep, job_id in jobs:
+                self._submit_job(batch, sub.student, prep, job_id)
+            self._write_invalid_rows(batch)
         return batch
 
     def _write_json_submissions(self, scenes: list[tuple[str, dict]], input_dir: Path) -> list[Submission]:

@@ -300,3 +300,32 @@ def test_batches_are_for_staff_tokens_and_their_jobs_are_the_staff_s(make_server
         job_id = b["submissions"][0]["job_id"]
         assert c.get(f"/jobs/{job_id}", headers=bearer(staff)).json()["owner"] == "prof"
         assert c.get(f"/jobs/{job_id}", headers=bearer(student)).status_code == 404
+
+
+def test_the_watcher_never_takes_a_job_being_created_for_a_deleted_one(tmp_path):
+    """A batch is registered before its jobs exist (its record names them first, for restarts):
+    the watcher must wait for them, not fail their rows as 'deleted'. Creation is slowed here
+    to many watcher intervals."""
+    from service.batches import WATCH_INTERVAL_S, BatchManager, BatchOptions
+    from service.config import Settings
+    from service.jobs import JobManager
+    from service.store import Store
+    settings = Settings(data_dir=tmp_path, workers=1, prewarm=False, max_running_jobs=0)
+    store = Store(tmp_path)
+    jobs = JobManager(settings, None, store)  # nothing runs: max_running_jobs=0
+    real_create = jobs.create
+
+    def slow_create(*args, **kw):
+        time.sleep(3 * WATCH_INTERVAL_S)
+        return real_create(*args, **kw)
+
+    jobs.create = slow_create
+    batches = BatchManager(settings, jobs, store)
+    try:
+        b = batches.create(None, BatchOptions(), scenes=[(f"s{i}", room(8, 8, spp=1)) for i in range(3)])
+        time.sleep(3 * WATCH_INTERVAL_S)
+        assert [r.status for r in b.record.rows] == ["queued"] * 3, b.record.rows
+    finally:
+        batches.shutdown()
+        jobs.shutdown()
+        store.close()
