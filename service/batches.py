@@ -349,6 +349,16 @@ class BatchManager:
     def _scene_dir(self, batch: Batch, student: str) -> Path:
         return Path(batch.record.input_dir) / report.student_dirname(student)
 
+    def _stored_submission(self, batch: Batch, student: str,
+                           errors: list[str] | None = None) -> Submission:
+        """A submission read again from the batch's copy of its files (rerun, restart). Without
+        exactly one scene file it carries errors (prepare's own "no scene file" when None)."""
+        folder = self._scene_dir(batch, student)
+        scene_files = sorted(folder.rglob("*.json")) if folder.is_dir() else []
+        if len(scene_files) == 1:
+            return Submission(student, folder=folder, scene_file=scene_files[0])
+        return Submission(student, folder=folder, errors=list(errors or []))
+
     # --- queries --------------------------------------------------------------------------------
     def get(self, batch_id: str) -> Batch:
         try:
@@ -414,12 +424,8 @@ class BatchManager:
                                                               batch.record.written and
                                                               row.status != "invalid"):
                 raise JobConflict(f"submission {student!r} is still {row.status}")
-            folder = self._scene_dir(batch, student)
-            scene_files = sorted(p for p in folder.rglob("*.json")) if folder.is_dir() else []
-            sub = Submission(student, folder=folder,
-                             scene_file=scene_files[0] if len(scene_files) == 1 else None,
-                             errors=[] if len(scene_files) == 1 else row.errors)
-            prep = prepare(sub, batch.record.options, self.settings)
+            prep = prepare(self._stored_submission(batch, student, row.errors),
+                           batch.record.options, self.settings)
             n = batch.record.reruns.get(student, 0) + 1
             batch.record.reruns[student] = n
             batch.record.written = [s for s in batch.record.written if s != student]
@@ -653,11 +659,8 @@ class BatchManager:
             try:
                 self.jobs.get(row.job_id)
             except JobNotFound:
-                folder = self._scene_dir(batch, row.student)
-                scene_files = sorted(folder.rglob("*.json")) if folder.is_dir() else []
-                sub = Submission(row.student, folder=folder,
-                                 scene_file=scene_files[0] if len(scene_files) == 1 else None)
-                prep = prepare(sub, record.options, self.settings)
+                prep = prepare(self._stored_submission(batch, row.student), record.options,
+                               self.settings)
                 if prep.errors:
                     batch.replace_row(row.model_copy(update={"status": "invalid",
                                                              "errors": prep.errors, "job_id": None}))
