@@ -8,7 +8,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-from . import errors
+from . import errors, log_redaction
 from .auth import TokenStore
 from .body_limit import BodyLimit
 from .config import Settings
@@ -59,6 +59,7 @@ def _openapi(app: FastAPI):
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
+    log_redaction.install()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

@@ -26,7 +26,7 @@ class Server:
     """`paintfarm serve` (or deploy/local-cluster.sh) in its own process group."""
 
     def __init__(self, data_dir: Path, workers: int = 2, env: dict | None = None, cluster=False,
-                 root: Path = ROOT):
+                 root: Path = ROOT, log_level: str = "warning"):
         self.root = root  # the checkout whose code runs (bench/load.py compares two)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -34,6 +34,7 @@ class Server:
         self.workers = workers
         self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.cluster = cluster
+        self.log_level = log_level
         self.proc = None
         self.log = data_dir.parent / f"server-{self.port}.log"
 
@@ -46,7 +47,7 @@ class Server:
         else:
             cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
                    "--data-dir", str(self.data_dir), "--workers", str(self.workers),
-                   "--log-level", "warning"]
+                   "--log-level", self.log_level]
         self.proc = subprocess.Popen(cmd, cwd=self.root, env=self.env, start_new_session=True,
                                      stdout=open(self.log, "ab"), stderr=subprocess.STDOUT)
         deadline = time.time() + timeout

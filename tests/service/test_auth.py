@@ -146,3 +146,18 @@ def test_the_list_wide_event_stream_shows_a_student_only_its_own_jobs(make_serve
                 if mine["id"] in seen:
                     break
     assert mine["id"] in seen and theirs["id"] not in seen
+
+
+def test_a_token_in_the_query_string_never_reaches_the_access_log(make_server):
+    """The pages send ?token= on GET (an EventSource cannot set headers); uvicorn's access log
+    writes each request's path with its query: the token's value must be masked there."""
+    server = make_server(workers=1, log_level="info")
+    secret = token(server.data_dir, "add", "ta", "--role", "staff")
+    with server.client() as c:
+        assert c.get("/jobs", params={"token": secret, "limit": 5}).status_code == 200
+        assert c.get("/jobs", params={"limit": 5, "TOKEN": secret}).status_code in (200, 401)
+        assert c.get("/health").status_code == 200  # a line after ours, so ours is flushed
+    log = server.log.read_text()
+    assert "GET /jobs?token=***&limit=5" in log, log[-2000:]  # the request is still logged
+    assert secret not in log
+    assert secret[3:20] not in log
