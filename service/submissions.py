@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import shutil
 import stat
+import unicodedata
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -278,6 +279,28 @@ def read_submissions(source: Path, dest: Path, settings: Settings) -> list[Submi
         shutil.rmtree(staging, ignore_errors=True)
 
 
+def lookalike_key(student: str) -> str:
+    """What a student id is on a case-insensitive, normalising file system (macOS, Windows):
+    "Ada" and "ada", or "bjørn" in NFC and in NFD, are one folder once results.zip is unpacked."""
+    return unicodedata.normalize("NFC", student).casefold()
+
+
+def _flag_lookalike_ids(subs: dict[str, "Submission"]) -> None:
+    """Ids that differ only in case or Unicode normalisation are almost surely one student who
+    submitted twice; unpacked on a laptop their folders would overwrite each other. Neither is
+    graded until the staff rename one: each row says which ids collide."""
+    groups: dict[str, list[str]] = {}
+    for student in subs:
+        groups.setdefault(lookalike_key(student), []).append(student)
+    for ids in groups.values():
+        if len(ids) > 1:
+            names = ", ".join(repr(i) for i in sorted(ids))
+            for student in ids:
+                subs[student].errors.append(
+                    f"student: {names} differ only in case or Unicode normalisation (one folder "
+                    "on macOS and Windows); rename all but one")
+
+
 def _strip(line: str, prefix: str) -> str:
     """The top-level name of an error line below a wrapper folder."""
     rest = line[len(prefix) + 1:] if line.startswith(prefix + "/") else line
@@ -323,6 +346,7 @@ def _split(root: Path, errors: dict[str, list[str]]) -> list[Submission]:
     for top, lines in errors.items():
         sub = subs.setdefault(top, Submission(top))
         sub.errors[:0] = lines  # the cause first: what was refused while copying
+    _flag_lookalike_ids(subs)
     for sub in subs.values():
         problem = student_id_problem(sub.student)
         if problem:

@@ -192,3 +192,24 @@ def test_hostile_student_ids_get_rows_not_folders_outside(tmp_path):
     assert len(subs) == 4 and not any(s.errors for s in subs.values())
     for s in subs.values():
         assert tmp_path / "batch" / "input" in s.scene_file.parents
+
+
+def test_ids_that_differ_only_in_case_or_normalisation_are_both_refused_by_name(tmp_path):
+    """Unpacked on macOS or Windows, 'Ada' and 'ada' (or bjørn in NFC and NFD) would be one
+    folder of results.zip: neither is graded, and each row names the other."""
+    import unicodedata
+    src = tmp_path / "src"
+    src.mkdir()
+    nfc, nfd = unicodedata.normalize("NFC", "bjørné"), unicodedata.normalize("NFD", "bjørné")
+    assert nfc != nfd
+    for student in ("Ada", "ada", nfc, nfd, "chen"):
+        (src / f"{student}.json").write_text(json.dumps(room()))
+    got = rows(src, tmp_path)
+    assert set(got) == {"Ada", "ada", nfc, nfd, "chen"}
+    for student in ("Ada", "ada"):
+        errors, _, scene = got[student]
+        assert scene is None and any("'Ada', 'ada'" in e and "case" in e for e in errors), errors
+    for student in (nfc, nfd):
+        errors, _, scene = got[student]
+        assert scene is None and any("normalisation" in e for e in errors), errors
+    assert got["chen"][0] == [] and got["chen"][2] is not None
