@@ -107,3 +107,14 @@ BVH_SLAB_GROWTH = 1.0 + 2.0 * (3 * 2.0 ** -53) / (1.0 - 3 * 2.0 ** -53)
 # --- Display --------------------------------------------------------------------------------------
 #: Default tile edge in pixels.
 DEFAULT_TILE_SIZE = 32
+
+# --- Adaptive sampling (tracer.adaptive) ----------------------------------------------------------
+#: A tile's variance is estimated only once every pixel of the film has taken at least this many
+#: samples; until then passes are uniform. The (A - B)^2 / 4 estimator of an 8-sample pixel has
+#: one degree of freedom per channel, but a tile sums ~1000 pixels, so its total is steady.
+ADAPTIVE_MIN_SPP = 8
+#: Every tile gets at least this fraction of the uniform pass's spp (and at least 1) in every
+#: adaptive pass, so no tile's estimate freezes on an unlucky early variance estimate (a tile
+#: whose first samples missed a caustic keeps looking for it) and its error estimate stays honest.
+#: It also bounds the gain: a tile can never fall below this share of the uniform rate.
+ADAPTIVE_FLOOR_FRACTION = 0.25

@@ -19,13 +19,35 @@ class Film:
     invalid: int = 0
     invalid_samples: list = field(default_factory=list)
     #: Samples per pixel and passes taken so far (kept with the sums, so that a record and its
-    #: film can never disagree about how far a render got).
+    #: film can never disagree about how far a render got). spp_done is the sum of the passes'
+    #: nominal spp: with adaptive sampling the spp of a uniform render of the same ray cost
+    #: (pixels differ; mean_spp and taken say how many each took).
     spp_done: int = 0
     passes_done: int = 0
+    #: (height, width) samples taken per pixel: its sample indices [0, taken) are in the sums,
+    #: valid or not (state.count counts only the valid ones). The next pass continues from here.
+    taken: np.ndarray = None
+    #: (height, width) rays per sample of each pixel's last pass (its tile's ray count spread
+    #: over the tile's pixels): the deterministic cost adaptive sampling weighs samples by.
+    ray_cost: np.ndarray = None
+    #: The adaptive allocation basis of the next pass (tracer.adaptive.read_plan, read from the
+    #: film two passes back), kept so that a resumed render allocates as an unbroken one; None:
+    #: uniform.
+    plan: np.ndarray | None = None
 
     def __post_init__(self):
         if self.state is None:
             self.state = TileState.empty(self.width, self.height)
+        if self.taken is None:
+            # A film from before per-pixel counts took spp_done samples everywhere.
+            self.taken = np.full((self.height, self.width), self.spp_done, dtype=np.int64)
+        if self.ray_cost is None:
+            self.ray_cost = np.zeros((self.height, self.width))
+
+    @property
+    def mean_spp(self) -> float:
+        """Samples taken per pixel, averaged over the image."""
+        return float(self.taken.mean())
 
     def tile_state(self, rect: Rect) -> TileState:
         """The running sums of rect, to continue in the next pass."""
@@ -42,6 +64,9 @@ class Film:
         self.state.sum_b[ys, xs] = result.state.sum_b
         self.state.sum_sq[ys, xs] = result.state.sum_sq
         self.state.count[ys, xs] = result.state.count
+        self.taken[ys, xs] = result.sample_start + result.sample_count
+        if result.sample_count:
+            self.ray_cost[ys, xs] = result.rays / (result.sample_count * r.w * r.h)
         self.rays += result.rays
         self.invalid += result.invalid
         room = C.INVALID_RECORDS_PER_TILE - len(self.invalid_samples)
@@ -92,7 +117,9 @@ class Film:
         np.savez(tmp, sum_a=s.sum_a, sum_b=s.sum_b, sum_sq=s.sum_sq, count=s.count,
                  counters=np.array([self.width, self.height, self.rays, self.invalid, self.spp_done,
                                    self.passes_done]),
-                 invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3))
+                 invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3),
+                 taken=self.taken, ray_cost=self.ray_cost,
+                 **({} if self.plan is None else {"plan": self.plan}))
         tmp.replace(path)
 
     @classmethod
@@ -100,8 +127,11 @@ class Film:
         with np.load(path) as z:
             w, h, rays, invalid, spp_done, passes_done = (int(v) for v in z["counters"])
             state = TileState(z["sum_a"], z["sum_b"], z["sum_sq"], z["count"])
+            # Films saved before adaptive sampling lack taken, ray_cost and plan: __post_init__
+            # fills them in as a uniform render's.
+            extra = {k: z[k] for k in ("taken", "ray_cost", "plan") if k in z.files}
             return cls(w, h, state, rays, invalid, [tuple(map(int, r)) for r in z["invalid_samples"]],
-                       spp_done, passes_done)
+                       spp_done, passes_done, **extra)
 
 
 def _box_mean(img: np.ndarray, size: int) -> np.ndarray:

@@ -32,8 +32,10 @@ def render_image(scene: CompiledScene, pool: LocalPool, tile_size: int, spp: int
 def render_progressive(scene: CompiledScene, pool: LocalPool, tile_size: int,
                        schedule: list[int],
                        on_pass: Callable[[Film, float], bool] | None = None,
-                       on_tile: Callable[[TileResult], None] | None = None) -> Film:
-    """Passes of schedule[k] spp over every tile (pipelined, workers.passes). After each pass
+                       on_tile: Callable[[TileResult], None] | None = None,
+                       adaptive: bool = False, independent_samples: bool = False) -> Film:
+    """Passes of schedule[k] spp over every tile (pipelined, workers.passes; adaptive: each
+    pass's samples allocated over the tiles, tracer.adaptive). After each pass
     on_pass(film, seconds of rendering so far) may return True to stop early."""
     film = Film(scene.width, scene.height)
     elapsed = 0.0
@@ -50,5 +52,6 @@ def render_progressive(scene: CompiledScene, pool: LocalPool, tile_size: int,
         return bool(on_pass and on_pass(film, elapsed))
 
     run_passes(pool, scene, tile_grid(scene.width, scene.height, tile_size), film,
-               lambda done: next(passes, 0), land, on_result=on_tile)
+               lambda done: next(passes, 0), land, on_result=on_tile, adaptive=adaptive,
+               independent_samples=independent_samples)
     return film

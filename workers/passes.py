@@ -5,6 +5,12 @@ A tile starts its next pass as soon as its own previous pass is back (it continu
 result's sums), so the pool never idles at a pass boundary waiting for the slowest tile. Passes
 still land whole and in order, and a tile runs at most one pass ahead of the last one landed,
 so little work is lost when a stopping rule ends the render.
+
+Adaptive sampling (tracer.adaptive) gives each tile its own spp in a pass; each tile's sample
+range continues from its own count. The allocation of pass k reads the film after pass k - 2
+landed: that much has always landed when pass k opens (a tile chains into pass k only once pass
+k - 2 is in the film), while whether pass k - 1 has landed by then depends on timing. The plan of
+the next pass rides with the film (Film.plan), so a resumed render allocates as an unbroken one.
 """
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Callable, Iterable
 
 from tracer import CompiledScene, Film, Rect, TileResult
+from tracer.adaptive import allocate, plan_matches, read_plan
 
 from .task import TileTask
 
@@ -26,20 +33,30 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                progress: Callable[[int, int, int], None] | None = None,
                priority: int = 0, fairness: Callable[[], int] | None = None,
                on_result: Callable[[TileResult], None] | None = None, job_id: str = "",
-               share: str = "") -> bool:
-    """Render passes continuing film (its sums after film.spp_done samples).
+               share: str = "", adaptive: bool = False,
+               independent_samples: bool = False) -> bool:
+    """Render passes continuing film (each tile from its own film.taken samples).
 
     next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
     pass opens, before the previous one has landed. land(results, spp, seconds) must put one
     whole pass into the film; True stops the render. progress(tiles_done, tiles_total, spp) is
     called as tiles of the oldest open pass come back, on_result(result) for every tile result.
     share names the render's owner for the backend's fair share across owners.
+    adaptive: allocate each pass's samples over the tiles (tracer.adaptive), estimating the
+    variance as Film.variance_of_mean(independent_samples) does; off, every tile gets the pass's spp.
     Returns True if cancel ended the render.
     """
     fairness = fairness or itertools.count().__next__
     cancel = cancel or threading.Event()
     first_spp = film.spp_done
-    sizes: list[int] = []      # spp of each open or landed pass
+    base = [_tile_taken(film, r) for r in tiles]
+    sizes: list[int] = []      # nominal spp of each open or landed pass
+    starts: list[list[int]] = []  # first sample index of each tile, per pass
+    counts: list[list[int]] = []  # samples per pixel of each tile, per pass
+    # Allocation basis of each pass (None: uniform): the film's for its next pass, then read
+    # from the film as it is now (after the pass before the next) for the one after.
+    plans = {0: film.plan if plan_matches(film.plan, tiles) else None,
+             1: read_plan(film, tiles, independent_samples) if adaptive else None}
     staged: list[dict] = []    # results of each pass, by tile index
     parked: dict[int, TileResult] = {}  # tiles two passes ahead of the film, waiting to chain
     futures: dict = {}
@@ -48,18 +65,22 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
         n = next_pass_spp(first_spp + sum(sizes))
         if n <= 0:
             return False
+        k = len(sizes)
+        start = base if k == 0 else [s + c for s, c in zip(starts[k - 1], counts[k - 1])]
         sizes.append(n)
+        starts.append(start)
+        counts.append(allocate(plans[k], start, n))
         staged.append({})
         return True
 
     def submit(j: int, i: int, state) -> None:
-        task = TileTask(scene, tiles[i], first_spp + sum(sizes[:j]), sizes[j], state, job_id)
+        task = TileTask(scene, tiles[i], starts[j][i], counts[j][i], state, job_id)
         futures[backend.submit(task, priority=priority, fairness=fairness(), share=share)] = (j, i)
 
     if not open_pass():
         return False
     for i, rect in enumerate(tiles):
-        submit(0, i, film.tile_state(rect) if first_spp else None)
+        submit(0, i, film.tile_state(rect) if base[i] else None)
     landed = 0
     last_land = time.perf_counter()
     try:
@@ -79,8 +100,10 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                     submit(j + 1, i, result.state)
             while landed < len(staged) and len(staged[landed]) == len(tiles):
                 now = time.perf_counter()
+                film.plan = plans[landed + 1]  # saved with the film this landing makes
                 if land(staged[landed].values(), sizes[landed], now - last_land):
                     return False
+                plans[landed + 2] = read_plan(film, tiles, independent_samples) if adaptive else None
                 staged[landed] = {}
                 last_land = now
                 landed += 1
@@ -92,3 +115,13 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
         for f in futures:
             f.cancel()
     return cancel.is_set()
+
+
+def _tile_taken(film: Film, rect: Rect) -> int:
+    """Samples the film's pixels in rect have taken: one count, or the tiles do not match it."""
+    taken = film.taken[rect.y0:rect.y0 + rect.h, rect.x0:rect.x0 + rect.w]
+    first = int(taken.flat[0])
+    if not (taken == first).all():
+        raise ValueError(f"tiles: the film's pixels in tile ({rect.x0}, {rect.y0}) took different "
+                         "sample counts; continue an adaptive render with the tiles it began with")
+    return first
