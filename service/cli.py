@@ -78,7 +78,8 @@ def cmd_render(args) -> None:
         with tqdm(total=len(tiles) * len(schedule), unit="tile", desc="render",
                   disable=args.quiet) as bar:
             film = render_progressive(compiled, pool, args.tile_size, schedule, on_pass=record,
-                                      on_tile=lambda r: bar.update())
+                                      on_tile=lambda r: bar.update(), adaptive=args.adaptive,
+                                      independent_samples=independent)
         seconds = time.perf_counter() - t0
     finally:
         pool.shutdown()
@@ -153,7 +154,7 @@ def cmd_submit(args) -> None:
     except SceneError as err:
         sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
     body = {"scene": scene}
-    for key in ("priority", "time_limit_s", "target_error", "name", "tile_size"):
+    for key in ("priority", "time_limit_s", "target_error", "name", "tile_size", "adaptive"):
         if getattr(args, key) is not None:
             body[key] = getattr(args, key)
     headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
@@ -245,6 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--pixel", type=lambda s: tuple(int(v) for v in s.split(",")),
                    help="X,Y: trace one sample of this pixel and print its path")
     r.add_argument("--sample", type=int, help="the sample index for --pixel (default 0)")
+    r.add_argument("--adaptive", action="store_true",
+                   help="allocate each pass's samples over the tiles where the error is")
     r.set_defaults(func=cmd_render)
 
     b = sub.add_parser("bench", help="measure samples/s and rays/s")
@@ -262,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("--tile-size", type=int, default=DEFAULT_TILE_SIZE)
     cv.add_argument("-o", "--output-dir", default="convergence")
     cv.add_argument("--configs", default="all",
-                    help="comma list of: lecture, default, sampler, uniform, path (or all)")
+                    help="comma list of: lecture, default, adaptive, sampler, uniform, path (or all)")
     cv.set_defaults(func=cmd_convergence)
 
     sv = sub.add_parser("serve", help="run the HTTP render service")
@@ -304,6 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     sb.add_argument("--time-limit-s", type=float, dest="time_limit_s")
     sb.add_argument("--target-error", type=float, dest="target_error")
     sb.add_argument("--tile-size", type=int, dest="tile_size")
+    sb.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=None,
+                    help="allocate samples where the error is (default: on with --time-limit-s "
+                    "or --target-error)")
     sb.add_argument("--name")
     sb.add_argument("--quiet", action="store_true")
     sb.add_argument("--token", default=os.environ.get("PAINTFARM_TOKEN"),

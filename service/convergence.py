@@ -21,11 +21,13 @@ from tracer import scene_path as scene_file_path
 from workers import LocalPool
 from workers.farm import render_progressive, warm_pool
 
-#: (name, scene file, render overrides). The lecture's own algorithm, then one change at a time
-#: from the default (sobol, cosine, throughput roulette, exact Fresnel, nee).
+#: (name, scene file, render overrides[, pass engine options]). The lecture's own algorithm, then
+#: one change at a time from the default (sobol, cosine, throughput roulette, exact Fresnel, nee).
+#: "adaptive" is the default with adaptive sampling (tracer.adaptive), what a time-limited job gets.
 CONFIGS = [
     ("lecture (smallpaint_lecture.json)", "smallpaint_lecture.json", {}),
     ("default: sobol, cosine, nee", None, {}),
+    ("adaptive: default + adaptive sampling", None, {}, {"adaptive": True}),
     ("sampler random", None, {"sampler": "random"}),
     ("sampler halton", None, {"sampler": "halton"}),
     ("sampler painterly (biased)", None, {"sampler": "painterly"}),
@@ -57,7 +59,8 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
     curves = []
     pool = LocalPool(workers)
     try:
-        for name, scene_file, overrides in configs:
+        for name, scene_file, overrides, *options in configs:
+            options = options[0] if options else {}
             data = load_scene(scene_file or scene_path).model_dump(mode="json")
             data["render"].update(overrides, width=ref.shape[1], height=ref.shape[0], spp=max_spp)
             folder = scene_file_path(scene_file or scene_path).resolve().parent
@@ -74,7 +77,8 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
                                      film.estimated_relmse(independent)))
                 return elapsed >= seconds
 
-            render_progressive(compiled, pool, tile_size, pass_schedule(max_spp), on_pass=on_pass)
+            render_progressive(compiled, pool, tile_size, pass_schedule(max_spp), on_pass=on_pass,
+                               independent_samples=independent, **options)
             curves.append(curve)
             s, spp, err, est = curve.final
             print(f"{name:36s} {spp:6d} spp {s:7.2f} s  relMSE {err:.4g}  x s = {err * s:.4g}  "

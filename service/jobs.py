@@ -138,10 +138,11 @@ class JobManager:
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
                time_limit_s: float | None, target_error: float | None, warnings: list[str], *,
                owner: str | None = None, job_id: str | None = None,
-               scene_dir: str | None = None) -> Job:
+               scene_dir: str | None = None, adaptive: bool | None = None) -> Job:
         """Queue a job. job_id: a caller-chosen id (batches derive theirs from the batch and the
         student, so a restart never renders a submission twice); an existing id returns that
-        job. scene_dir: the folder the scene's files resolve in, kept so a restart can reload."""
+        job. scene_dir: the folder the scene's files resolve in, kept so a restart can reload.
+        adaptive: adaptive sampling on or off; None: on with a time limit or a target error."""
         if job_id is not None:
             with self._lock:
                 if job_id in self._jobs:
@@ -152,7 +153,7 @@ class JobManager:
             id=job_id or uuid.uuid4().hex[:16], name=name or scene.name, owner=owner,
             priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
-            target_error=target_error, spp_target=spp, passes_total=len(self._schedule(spp)),
+            target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self._schedule(spp)),
             warnings=warnings, scene_dir=scene_dir)
         job_id = record.id
         job = Job(record, scene)
@@ -370,7 +371,8 @@ class JobManager:
             self.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
             job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
             priority=rec.priority, fairness=self._next_fairness, job_id=job.id,
-            share=rec.owner or "")
+            share=rec.owner or "", adaptive=rec.samples_adaptively,
+            independent_samples=job.scene.render.sampler == "random")
         if canceled:
             if not self._stopping.is_set():
                 self._finish(job, JobStatus.canceled, StopReason.canceled)
@@ -394,6 +396,7 @@ class JobManager:
             film.save(self.store.film_path(job.id))
             job.film_version += 1
             rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
+            rec.spp_mean = film.mean_spp
             rec.elapsed_s += seconds
             rec.core_seconds += core_seconds
             rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid

@@ -69,8 +69,12 @@ class JobRecord(BaseModel):
     tile_size: int
     time_limit_s: float | None = None
     target_error: float | None = None
+    #: The request's adaptive option: None means on with a time limit or a target error.
+    adaptive: bool | None = None
     spp_target: int
     spp_done: int = 0
+    #: Samples taken per pixel, averaged over the image (Film.mean_spp).
+    spp_mean: float = 0.0
     passes_done: int = 0
     passes_total: int
     elapsed_s: float = 0.0
@@ -84,6 +88,14 @@ class JobRecord(BaseModel):
     stop_reason: StopReason | None = None
     warnings: list[str] = []
     convergence: list[ConvergencePoint] = []
+    @property
+    def samples_adaptively(self) -> bool:
+        """The adaptive option resolved: a job with a time limit or a target error spends its
+        samples where the error is; a plain spp job stays uniform."""
+        if self.adaptive is not None:
+            return self.adaptive
+        return self.time_limit_s is not None or self.target_error is not None
+
     #: When the current image landed (the image's Last-Modified).
     image_at: float | None = None
     #: The folder the scene's mesh files resolve in (a batch submission's), so a restart can

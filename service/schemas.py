@@ -23,14 +23,19 @@ class JobCreate(BaseModel):
     priority: int = Field(0, ge=-100, le=100, description="higher runs first")
     time_limit_s: float | None = Field(None, gt=0, description="stop after this much render time")
     target_error: float | None = Field(None, gt=0, description="stop once estimated relMSE <= this")
+    adaptive: bool | None = Field(None, description="allocate each pass's samples over the tiles "
+                                  "where the error is; null: on when time_limit_s or target_error "
+                                  "is set, off for a plain spp job (spp means spp)")
     name: str | None = Field(None, max_length=200)
 
 
 class Progress(BaseModel):
     passes_done: int
     passes_total: int
-    spp_done: int
+    spp_done: int = Field(description="the passes' spp summed: with adaptive sampling the spp "
+                          "of a uniform render of the same ray cost")
     spp_target: int
+    spp_mean: float = Field(description="samples taken per pixel, averaged over the image")
     tiles_done: int = Field(description="tiles of the current pass")
     tiles_total: int
     fraction: float = Field(ge=0, le=1)
@@ -56,6 +61,8 @@ class JobSummary(BaseModel):
     tile_size: int
     time_limit_s: float | None
     target_error: float | None
+    adaptive: bool = Field(description="whether this job samples adaptively (the request's "
+                           "adaptive, or its default)")
     created_at: float
     started_at: float | None
     finished_at: float | None

@@ -23,7 +23,8 @@ def _fields(job: Job) -> dict:
     return dict(
         id=rec.id, name=rec.name, status=rec.status, owner=rec.owner, priority=rec.priority,
         progress=Progress(passes_done=rec.passes_done, passes_total=rec.passes_total,
-                          spp_done=rec.spp_done, spp_target=spp_target, tiles_done=tiles_done,
+                          spp_done=rec.spp_done, spp_target=spp_target,
+                          spp_mean=round(rec.spp_mean, 3), tiles_done=tiles_done,
                           tiles_total=tiles_total, fraction=min(1.0, fraction)),
         elapsed_s=round(elapsed, 4), eta_s=eta_seconds(job),
         samples_per_s=rec.spp_done * pixels / elapsed if elapsed > 0 else None,
@@ -32,6 +33,7 @@ def _fields(job: Job) -> dict:
         invalid_sample_records=rec.invalid_sample_records, error=rec.error,
         stop_reason=rec.stop_reason, warnings=rec.warnings,
         tile_size=rec.tile_size, time_limit_s=rec.time_limit_s, target_error=rec.target_error,
+        adaptive=rec.samples_adaptively,
         created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,
         updated_at=rec.updated_at,
         links={"self": base, "image_exr": f"{base}/image.exr", "image_png": f"{base}/image.png",

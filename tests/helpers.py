@@ -43,3 +43,62 @@ def zscore(film: Film, expected: float, independent=True) -> float:
     mean = film.image().mean()
     var = film.variance_of_mean(independent).mean() / film.image()[..., 0].size
     return float((mean - expected) / np.sqrt(var))
+
+
+class InlineBackend:
+    """A pass-engine backend in this process: renders each task as it is submitted, or, with
+    lifo, on a thread that always takes the newest task waiting (another finish order)."""
+
+    def __init__(self, lifo: bool = False):
+        import threading
+        self.lifo = lifo
+        self.stack = []
+        self.ready = threading.Condition()
+        if lifo:
+            threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        from workers.task import run_tile_task
+        while True:
+            with self.ready:
+                self.ready.wait_for(lambda: self.stack)
+                future, task = self.stack.pop()
+            future.set_result(run_tile_task(task))
+
+    def submit(self, task, priority=0, fairness=0, share=""):
+        from concurrent.futures import Future
+
+        from workers.task import run_tile_task
+        future = Future()
+        if self.lifo:
+            with self.ready:
+                self.stack.append((future, task))
+                self.ready.notify()
+        else:
+            future.set_result(run_tile_task(task))
+        return future
+
+
+def render_passes(sc, schedule, tile_size, *, adaptive=True, backend=None, film=None,
+                  stop_after=None, save_to=None) -> Film:
+    """The pass engine (workers.passes) over schedule, landing as the service does (and saving
+    the film after each landing to save_to); stop_after: end once that many passes landed."""
+    from workers.passes import run_passes
+    compiled = compile_scene(sc)
+    film = film or Film(compiled.width, compiled.height)
+    passes = iter(schedule[film.passes_done:])
+
+    def land(results, n, seconds):
+        for r in results:
+            film.store(r)
+        film.spp_done += n
+        film.passes_done += 1
+        if save_to:
+            film.save(save_to)
+        return stop_after is not None and film.passes_done >= stop_after
+
+    run_passes(backend or InlineBackend(), compiled,
+               tile_grid(compiled.width, compiled.height, tile_size), film,
+               lambda done: next(passes, 0), land, adaptive=adaptive,
+               independent_samples=sc.render.sampler == "random")
+    return film

@@ -76,7 +76,8 @@ def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller:
     with quotas.ADMISSION:
         quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
         job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
-                             body.target_error, warnings, owner=caller.name)
+                             body.target_error, warnings, owner=caller.name,
+                             adaptive=body.adaptive)
     response = _json(job_view(job))
     response.status_code = 202
     response.headers["Location"] = f"/jobs/{job.id}"
