@@ -27,6 +27,7 @@ def test_job_lifecycle(server, tmp_path):
         job = r.json()
         assert r.headers["location"] == f"/jobs/{job['id']}"
         assert job["status"] in ("queued", "running") and job["name"] == "room"
+        assert job["adaptive"] is False  # a plain spp job: spp means spp
         done = wait_job(c, job["id"])
         assert done["status"] == "done" and done["stop_reason"] == "spp"
         p = done["progress"]
@@ -97,6 +98,31 @@ def test_time_limit_and_target_error_stop_a_job(server):
         assert a["elapsed_s"] < 6.0
         assert b["status"] == "done" and b["stop_reason"] == "target_error"
         assert b["convergence"][-1]["relmse"] <= 0.05
+        # Both sample adaptively by default; the mean spp is close to the nominal (equal-cost) spp.
+        for j in (a, b):
+            p = j["progress"]
+            assert j["adaptive"] is True and 0.5 < p["spp_mean"] / p["spp_done"] < 2.0, p
+
+
+def test_adaptive_job_is_the_tracers_adaptive_render_bit_for_bit(server, tmp_path):
+    from service.config import Settings
+    from tests.helpers import render_passes
+    from tracer import pass_schedule
+    scene = room(48, 48, spp=40)
+    with server.client() as c:
+        r = c.post("/jobs", json={"scene": scene, "tile_size": 16, "adaptive": True})
+        assert r.status_code == 202 and r.json()["adaptive"] is True
+        done = wait_job(c, r.json()["id"])
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 40
+        img = exr_pixels(c.get(f"/jobs/{done['id']}/image.exr").content, tmp_path)
+        bad = c.post("/jobs", json={"scene": scene, "adaptive": "yes"})
+        assert bad.status_code == 422 and any(e.startswith("adaptive") for e in bad.json()["errors"])
+    s = Settings()
+    film = render_passes(parse_scene(scene), pass_schedule(40, s.first_pass_spp, s.pass_growth,
+                                                           s.pass_max_spp), 16)
+    assert film.taken.min() < film.taken.max()
+    assert done["progress"]["spp_mean"] == pytest.approx(film.mean_spp, abs=1e-3)
+    assert np.array_equal(img, film.image().astype(np.float32))
 
 
 def test_priority_and_fair_sharing(server):
