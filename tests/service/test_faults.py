@@ -63,6 +63,33 @@ def test_killed_service_resumes_from_its_last_pass(make_server, tmp_path):
     assert np.array_equal(img, direct(scene))
 
 
+def test_killed_service_resumes_an_adaptive_job_bit_for_bit(make_server, tmp_path):
+    """The film carries the next pass's allocation basis, so a resumed adaptive job allocates as
+    an unbroken one: its image is the tracer's adaptive render."""
+    from service.config import Settings
+    from tests.helpers import render_passes
+    from tracer import parse_scene, pass_schedule
+    server = make_server()
+    scene = room(64, 64, spp=1000)
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": scene, "tile_size": 32, "adaptive": True}).json()
+        before = wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 6)
+    server.kill9()
+    assert before["status"] == "running"
+    time.sleep(0.5)
+    server.start()
+    with server.client() as c:
+        assert c.get(f"/jobs/{job['id']}").json()["status"] in ("queued", "running")
+        done = wait_job(c, job["id"], timeout=180)
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 1000
+        img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
+    s = Settings()
+    film = render_passes(parse_scene(scene), pass_schedule(1000, s.first_pass_spp, s.pass_growth,
+                                                           s.pass_max_spp), 32)
+    assert film.taken.min() < film.taken.max()
+    assert np.array_equal(img, film.image().astype(np.float32))
+
+
 def test_dask_cluster_gives_the_same_image(make_server, tmp_path):
     server = make_server(cluster=True, workers=2)
     scene = room(48, 40, spp=10)
