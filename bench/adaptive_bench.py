@@ -1,7 +1,7 @@
 """Adaptive against uniform sampling at equal cost (issue 10, part 2): relMSE against the Mitsuba
 reference, render seconds, relMSE x s and their ratio, per scene, side by side in one run.
 
-    .venv/bin/python bench/adaptive_bench.py [--spp 256] [--seeds 1] [--workers 2]
+    [SHARED=../shared] .venv/bin/python bench/adaptive_bench.py [--spp 256] [--seeds 1] [--workers 2]
 
 Each scene renders with paintfarm's default twice per seed, uniform and adaptive (what a job with a
 time limit gets), through the same pass engine (1, 2, 4, ... spp passes up to --spp: both spend
@@ -12,6 +12,7 @@ by ../shared/bench/mitsuba_ref.py tracer/scenes/caustic.json bench/refs/caustic_
 """
 import argparse
 import fcntl
+import os
 import sys
 from pathlib import Path
 
@@ -22,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 from service.convergence import run  # noqa: E402
 from tracer import compile_scene, load_scene, warm_up  # noqa: E402
 
-SHARED = ROOT.parent / "shared"
+SHARED = Path(os.environ.get("SHARED", ROOT.parent / "shared"))  # as bench/vs_mitsuba.sh
 SCENES = [  # (name, scene, reference prefix)
     ("room", str(SHARED / "scenes" / "smallpaint.json"), SHARED / "refs" / "smallpaint_256"),
     ("cornell_quad", str(SHARED / "scenes" / "cornell_quad.json"), SHARED / "refs" / "cornell_quad_256"),

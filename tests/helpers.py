@@ -80,7 +80,7 @@ class InlineBackend:
 
 
 def render_passes(sc, schedule, tile_size, *, adaptive=True, backend=None, film=None,
-                  stop_after=None, save_to=None) -> Film:
+                  stop_after=None, save_to=None, block_size=None) -> Film:
     """The pass engine (workers.passes) over schedule, landing as the service does (and saving
     the film after each landing to save_to); stop_after: end once that many passes landed."""
     from workers.passes import run_passes
@@ -100,5 +100,6 @@ def render_passes(sc, schedule, tile_size, *, adaptive=True, backend=None, film=
     run_passes(backend or InlineBackend(), compiled,
                tile_grid(compiled.width, compiled.height, tile_size), film,
                lambda done: next(passes, 0), land, adaptive=adaptive,
-               independent_samples=sc.render.sampler == "random")
+               independent_samples=sc.render.sampler == "random",
+               **({"block_size": block_size} if block_size else {}))
     return film

@@ -118,3 +118,10 @@ ADAPTIVE_MIN_SPP = 8
 #: whose first samples missed a caustic keeps looking for it) and its error estimate stays honest.
 #: It also bounds the gain: a tile can never fall below this share of the uniform rate.
 ADAPTIVE_FLOOR_FRACTION = 0.25
+#: Adaptive sampling allocates over blocks of this many pixels square inside each tile (a tile
+#: renders its blocks' sample ranges one kernel call each). Not finer: a block's count depends on
+#: its own early samples, and the fewer pixels share that dependence the more the mean of a
+#: firefly-heavy pixel is pulled down (a firefly raises its block's count, which dilutes it).
+#: Room 256^2, 40 spp, z of the caustic quadrant's mean against Mitsuba (seeds 0, 1): uniform
+#: -0.6, -0.6; blocks of 32: -0.6, -1.9; 16: -1.4, -2.4; 8: -5.5, -6.6 (README, "Adaptive sampling").
+ADAPTIVE_BLOCK_SIZE = 32

@@ -64,9 +64,13 @@ class Film:
         self.state.sum_b[ys, xs] = result.state.sum_b
         self.state.sum_sq[ys, xs] = result.state.sum_sq
         self.state.count[ys, xs] = result.state.count
-        self.taken[ys, xs] = result.sample_start + result.sample_count
-        if result.sample_count:
-            self.ray_cost[ys, xs] = result.rays / (result.sample_count * r.w * r.h)
+        if result.taken is not None:
+            self.taken[ys, xs] = result.taken
+            self.ray_cost[ys, xs] = result.ray_cost
+        else:
+            self.taken[ys, xs] = result.sample_start + result.sample_count
+            if result.sample_count:
+                self.ray_cost[ys, xs] = result.rays / (result.sample_count * r.w * r.h)
         self.rays += result.rays
         self.invalid += result.invalid
         room = C.INVALID_RECORDS_PER_TILE - len(self.invalid_samples)

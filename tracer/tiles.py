@@ -34,6 +34,13 @@ def tile_grid(width: int, height: int, tile_size: int = C.DEFAULT_TILE_SIZE) -> 
             for y in range(0, height, tile_size) for x in range(0, width, tile_size)]
 
 
+def block_grid(rect: Rect, block_size: int = C.ADAPTIVE_BLOCK_SIZE) -> list[Rect]:
+    """The blocks adaptive sampling allocates over inside a tile: row-major, block_size square
+    (smaller at the tile's right and bottom edges), in image coordinates."""
+    return [Rect(rect.x0 + b.x0, rect.y0 + b.y0, b.w, b.h)
+            for b in tile_grid(rect.w, rect.h, block_size)]
+
+
 def pass_schedule(spp: int, first: int = 1, growth: float = 2.0, largest: int = 64) -> list[int]:
     """Samples per pixel of each progressive pass: a small first pass for a fast preview, then
     passes growing by growth up to largest, summing exactly to spp."""
@@ -76,33 +83,64 @@ class TileResult:
     #: (x, y, sample index) of the first invalid samples, for replay.
     invalid_samples: list[tuple[int, int, int]] = field(default_factory=list)
     seconds: float = 0.0
+    #: (h, w) samples taken per pixel after this task, and rays per sample of each pixel's
+    #: block in it (adaptive tasks give the blocks of a tile different sample ranges).
+    taken: np.ndarray | None = None
+    ray_cost: np.ndarray | None = None
 
 
 def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_start: int,
-                sample_count: int, start: TileState | None = None) -> TileResult:
+                sample_count: int, start: TileState | None = None,
+                blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None) -> TileResult:
     """Render samples [sample_start, sample_start + sample_count) of the rectangle, continuing
-    start (the rectangle's sums after samples [0, sample_start)); start None means no samples."""
+    start (the rectangle's sums after samples [0, sample_start)); start None means no samples.
+    blocks: instead, (x0, y0, w, h, start, count) of blocks that tile the rectangle (image
+    coordinates), each with its own sample range."""
     if not (0 <= x0 and 0 <= y0 and w >= 1 and h >= 1 and x0 + w <= scene.width
             and y0 + h <= scene.height):
         raise ValueError(f"tile ({x0}, {y0}, {w}x{h}) does not lie inside the "
                          f"{scene.width}x{scene.height} image")
-    if sample_start < 0 or sample_count < 0:
+    rect = Rect(x0, y0, w, h)
+    parts = [(rect, sample_start, sample_count)] if blocks is None else \
+        [(Rect(bx, by, bw, bh), s, n) for bx, by, bw, bh, s, n in blocks]
+    if blocks is not None and (sum(r.w * r.h for r, _, _ in parts) != w * h or any(
+            r.x0 < x0 or r.y0 < y0 or r.x0 + r.w > x0 + w or r.y0 + r.h > y0 + h for r, _, _ in parts)):
+        raise ValueError("blocks: must tile the rectangle")
+    if any(s < 0 or n < 0 for _, s, n in parts):
         raise ValueError("sample_start and sample_count: must be >= 0")
     if start is None:
-        if sample_start != 0:
+        if any(s != 0 for _, s, _ in parts):
             raise ValueError("start: the sums of samples [0, sample_start) are needed to continue")
         start = TileState.empty(w, h)
     state = start.copy()
-    records = np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64)
+    taken = np.empty((h, w), dtype=np.int64)
+    ray_cost = np.zeros((h, w))
     kernel = tile_kernel(scene.features)
+    rays = invalid = 0
+    kept: list[tuple[int, int, int]] = []
     t0 = time.perf_counter()
-    rays, invalid = kernel(scene.fparams, scene.iparams, scene.geometry, scene.materials,
-                           x0, y0, w, h, sample_start, sample_count,
-                           state.sum_a, state.sum_b, state.sum_sq, state.count, records)
+    for r, s, n in parts:
+        ys, xs = slice(r.y0 - y0, r.y0 - y0 + r.h), slice(r.x0 - x0, r.x0 - x0 + r.w)
+        # The kernel takes contiguous arrays of the rectangle it renders: a block's are copies.
+        sub = state if r == rect else TileState(*(np.ascontiguousarray(a[ys, xs]) for a in (
+            state.sum_a, state.sum_b, state.sum_sq, state.count)))
+        records = np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64)
+        part_rays, part_invalid = kernel(scene.fparams, scene.iparams, scene.geometry,
+                                         scene.materials, r.x0, r.y0, r.w, r.h, s, n,
+                                         sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
+        if sub is not state:
+            state.sum_a[ys, xs], state.sum_b[ys, xs] = sub.sum_a, sub.sum_b
+            state.sum_sq[ys, xs], state.count[ys, xs] = sub.sum_sq, sub.count
+        rays += int(part_rays)
+        invalid += int(part_invalid)
+        room = C.INVALID_RECORDS_PER_TILE - len(kept)
+        kept += [tuple(int(v) for v in q) for q in records[:max(0, min(part_invalid, room))]]
+        taken[ys, xs] = s + n
+        if n:
+            ray_cost[ys, xs] = part_rays / (n * r.w * r.h)
     seconds = time.perf_counter() - t0
-    kept = [tuple(int(v) for v in r) for r in records[:min(invalid, len(records))]]
-    return TileResult(Rect(x0, y0, w, h), sample_start, sample_count, state, int(rays),
-                      int(invalid), kept, seconds)
+    return TileResult(rect, sample_start, sample_count, state, rays, invalid, kept, seconds,
+                      taken, ray_cost)
 
 
 def warm_up(scene: CompiledScene) -> float:

@@ -6,8 +6,8 @@ result's sums), so the pool never idles at a pass boundary waiting for the slowe
 still land whole and in order, and a tile runs at most one pass ahead of the last one landed,
 so little work is lost when a stopping rule ends the render.
 
-Adaptive sampling (tracer.adaptive) gives each tile its own spp in a pass; each tile's sample
-range continues from its own count. The allocation of pass k reads the film after pass k - 2
+Adaptive sampling (tracer.adaptive) gives each block of each tile (tracer.tiles.block_grid) its
+own spp in a pass; each block's sample range continues from its own count. The allocation of pass k reads the film after pass k - 2
 landed: that much has always landed when pass k opens (a tile chains into pass k only once pass
 k - 2 is in the film), while whether pass k - 1 has landed by then depends on timing. The plan of
 the next pass rides with the film (Film.plan), so a resumed render allocates as an unbroken one.
@@ -21,6 +21,8 @@ from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Callable, Iterable
 
 from tracer import CompiledScene, Film, Rect, TileResult
+from tracer import constants as C
+from tracer.tiles import block_grid
 from tracer.adaptive import allocate, plan_matches, read_plan
 
 from .task import TileTask
@@ -34,7 +36,8 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                priority: int = 0, fairness: Callable[[], int] | None = None,
                on_result: Callable[[TileResult], None] | None = None, job_id: str = "",
                share: str = "", adaptive: bool = False,
-               independent_samples: bool = False) -> bool:
+               independent_samples: bool = False,
+               block_size: int = C.ADAPTIVE_BLOCK_SIZE) -> bool:
     """Render passes continuing film (each tile from its own film.taken samples).
 
     next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
@@ -42,21 +45,26 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     whole pass into the film; True stops the render. progress(tiles_done, tiles_total, spp) is
     called as tiles of the oldest open pass come back, on_result(result) for every tile result.
     share names the render's owner for the backend's fair share across owners.
-    adaptive: allocate each pass's samples over the tiles (tracer.adaptive), estimating the
-    variance as Film.variance_of_mean(independent_samples) does; off, every tile gets the pass's spp.
+    adaptive: allocate each pass's samples over the tiles' blocks (tracer.adaptive), estimating the
+    variance as Film.variance_of_mean(independent_samples) does, in blocks of block_size pixels
+    square; off, every tile gets the pass's spp.
     Returns True if cancel ended the render.
     """
     fairness = fairness or itertools.count().__next__
     cancel = cancel or threading.Event()
     first_spp = film.spp_done
-    base = [_tile_taken(film, r) for r in tiles]
+    # The units samples are allocated over: each tile's blocks (adaptive) or the tiles.
+    blocks = [block_grid(r, block_size) if adaptive else [r] for r in tiles]
+    units = [b for bs in blocks for b in bs]
+    first_unit = list(itertools.accumulate((len(bs) for bs in blocks), initial=0))
+    base = [_unit_taken(film, u) for u in units]
     sizes: list[int] = []      # nominal spp of each open or landed pass
-    starts: list[list[int]] = []  # first sample index of each tile, per pass
-    counts: list[list[int]] = []  # samples per pixel of each tile, per pass
+    starts: list[list[int]] = []  # first sample index of each unit, per pass
+    counts: list[list[int]] = []  # samples per pixel of each unit, per pass
     # Allocation basis of each pass (None: uniform): the film's for its next pass, then read
     # from the film as it is now (after the pass before the next) for the one after.
-    plans = {0: film.plan if plan_matches(film.plan, tiles) else None,
-             1: read_plan(film, tiles, independent_samples) if adaptive else None}
+    plans = {0: film.plan if plan_matches(film.plan, units) else None,
+             1: read_plan(film, units, independent_samples) if adaptive else None}
     staged: list[dict] = []    # results of each pass, by tile index
     parked: dict[int, TileResult] = {}  # tiles two passes ahead of the film, waiting to chain
     futures: dict = {}
@@ -74,13 +82,21 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
         return True
 
     def submit(j: int, i: int, state) -> None:
-        task = TileTask(scene, tiles[i], starts[j][i], counts[j][i], state, job_id)
+        part = slice(first_unit[i], first_unit[i + 1])
+        ranges = tuple(zip(starts[j][part], counts[j][part]))
+        if len(set(ranges)) == 1:  # one range for the whole tile: one kernel call
+            task = TileTask(scene, tiles[i], *ranges[0], state, job_id)
+        else:
+            mean = -(-sum(n for _, n in ranges) // len(ranges))
+            task = TileTask(scene, tiles[i], min(s for s, _ in ranges), mean, state, job_id,
+                            tuple((u.x0, u.y0, u.w, u.h, s, n)
+                                  for u, (s, n) in zip(units[part], ranges)))
         futures[backend.submit(task, priority=priority, fairness=fairness(), share=share)] = (j, i)
 
     if not open_pass():
         return False
     for i, rect in enumerate(tiles):
-        submit(0, i, film.tile_state(rect) if base[i] else None)
+        submit(0, i, film.tile_state(rect) if any(base[first_unit[i]:first_unit[i + 1]]) else None)
     landed = 0
     last_land = time.perf_counter()
     try:
@@ -103,7 +119,7 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                 film.plan = plans[landed + 1]  # saved with the film this landing makes
                 if land(staged[landed].values(), sizes[landed], now - last_land):
                     return False
-                plans[landed + 2] = read_plan(film, tiles, independent_samples) if adaptive else None
+                plans[landed + 2] = read_plan(film, units, independent_samples) if adaptive else None
                 staged[landed] = {}
                 last_land = now
                 landed += 1
@@ -117,11 +133,11 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     return cancel.is_set()
 
 
-def _tile_taken(film: Film, rect: Rect) -> int:
+def _unit_taken(film: Film, rect: Rect) -> int:
     """Samples the film's pixels in rect have taken: one count, or the tiles do not match it."""
     taken = film.taken[rect.y0:rect.y0 + rect.h, rect.x0:rect.x0 + rect.w]
     first = int(taken.flat[0])
     if not (taken == first).all():
-        raise ValueError(f"tiles: the film's pixels in tile ({rect.x0}, {rect.y0}) took different "
+        raise ValueError(f"tiles: the film's pixels in block ({rect.x0}, {rect.y0}) took different "
                          "sample counts; continue an adaptive render with the tiles it began with")
     return first

@@ -60,6 +60,9 @@ class TileTask:
     sample_count: int
     start: TileState | None = None
     job_id: str = ""
+    #: Adaptive passes: (x0, y0, w, h, start, count) of each block of rect, which replace
+    #: sample_start and sample_count (then the mean count, for the fair share's work).
+    blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None
 
     def by_reference(self) -> "TileTask":
         """This task with its scene replaced by a SceneRef: a few hundred bytes to send."""
@@ -67,6 +70,10 @@ class TileTask:
 
     def describe(self) -> str:
         r = self.rect
+        if self.blocks:
+            return (f"tile at ({r.x0}, {r.y0}) size {r.w}x{r.h}, {len(self.blocks)} blocks, samples "
+                    f"from [{min(b[4] for b in self.blocks)}, "
+                    f"{max(b[4] + b[5] for b in self.blocks)})")
         return (f"tile at ({r.x0}, {r.y0}) size {r.w}x{r.h}, samples "
                 f"[{self.sample_start}, {self.sample_start + self.sample_count})")
 
@@ -77,4 +84,4 @@ def run_tile_task(task: TileTask) -> TileResult:
         os.kill(os.getpid(), signal.SIGKILL)
     r = task.rect
     return render_tile(task.scene, r.x0, r.y0, r.w, r.h, task.sample_start, task.sample_count,
-                       task.start)
+                       task.start, task.blocks)

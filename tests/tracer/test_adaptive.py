@@ -76,18 +76,21 @@ SCHEDULE = [4, 4, 8, 8, 16, 16]
 def test_adaptive_render_is_bit_identical_across_finish_order_workers_and_resume(tmp_path):
     from workers import LocalPool
     sc = room(48)
-    a = render_passes(sc, SCHEDULE, 16)
-    assert a.taken.min() < a.taken.max(), "the allocation should differ between tiles"
+    opts = {"block_size": 8}  # 16-pixel tiles of four 8-pixel blocks: one kernel call per block
+    a = render_passes(sc, SCHEDULE, 16, **opts)
+    assert a.taken.min() < a.taken.max(), "the allocation should differ between blocks"
+    assert any(len(np.unique(a.taken[y:y + 16, x:x + 16])) > 1 for y in (0, 16, 32)
+               for x in (0, 16, 32)), "some tile should hold blocks of different counts"
     assert a.spp_done == sum(SCHEDULE) and a.passes_done == len(SCHEDULE)
-    b = render_passes(sc, SCHEDULE, 16, backend=InlineBackend(lifo=True))
+    b = render_passes(sc, SCHEDULE, 16, backend=InlineBackend(lifo=True), **opts)
     pool = LocalPool(2)
     try:
-        c = render_passes(sc, SCHEDULE, 16, backend=pool)
+        c = render_passes(sc, SCHEDULE, 16, backend=pool, **opts)
     finally:
         pool.shutdown()
     saved = tmp_path / "film.npz"
-    render_passes(sc, SCHEDULE, 16, stop_after=4, save_to=saved)
-    d = render_passes(sc, SCHEDULE, 16, film=Film.load(saved))
+    render_passes(sc, SCHEDULE, 16, stop_after=4, save_to=saved, **opts)
+    d = render_passes(sc, SCHEDULE, 16, film=Film.load(saved), **opts)
     for other in (b, c, d):
         assert np.array_equal(other.taken, a.taken)
         for name in ("sum_a", "sum_b", "sum_sq", "count"):
@@ -143,3 +146,17 @@ def test_adaptive_image_matches_the_mitsuba_reference():
                 z = (img[ys, xs, c].mean() - ref[ys, xs, c].mean()) / np.sqrt(
                     (var[ys, xs, c].sum() + ref_var[ys, xs, c].sum()) / n ** 2)
                 assert abs(z) < 4.0, (ys, xs, c, z)
+
+
+def test_a_tile_rendered_as_blocks_is_the_tile_rendered_whole():
+    from tracer import compile_scene, render_tile
+    from tracer.tiles import block_grid
+    compiled = compile_scene(room(24))
+    whole = render_tile(compiled, 0, 0, 24, 24, 0, 6)
+    parts = tuple((b.x0, b.y0, b.w, b.h, 0, 6) for b in block_grid(Rect(0, 0, 24, 24), 10))
+    split = render_tile(compiled, 0, 0, 24, 24, 0, 6, blocks=parts)
+    for name in ("sum_a", "sum_b", "sum_sq", "count"):
+        assert np.array_equal(getattr(split.state, name), getattr(whole.state, name)), name
+    assert split.rays == whole.rays and (split.taken == 6).all()
+    with pytest.raises(ValueError, match="blocks: must tile"):
+        render_tile(compiled, 0, 0, 24, 24, 0, 6, blocks=parts[1:])
