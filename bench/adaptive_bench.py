@@ -1,7 +1,7 @@
 """Adaptive against uniform sampling at equal cost (issue 10, part 2): relMSE against the Mitsuba
 reference, render seconds, relMSE x s and their ratio, per scene, side by side in one run.
 
-    [SHARED=../shared] .venv/bin/python bench/adaptive_bench.py [--spp 256] [--seeds 1] [--workers 2]
+    [SHARED=../shared] .venv/bin/python bench/adaptive_bench.py [--spp 128] [--seeds 1] [--workers 2]
 
 Each scene renders with paintfarm's default twice per seed, uniform and adaptive (what a job with a
 time limit gets), through the same pass engine (1, 2, 4, ... spp passes up to --spp: both spend
@@ -34,7 +34,7 @@ LOCK = "/tmp/paintfarm-bench.lock"
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--spp", type=int, default=256)
+    ap.add_argument("--spp", type=int, default=128)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tile-size", type=int, default=32)
@@ -58,11 +58,11 @@ def main():
     print(f"\n{args.spp} spp, {args.seeds} seed(s), {args.workers} workers, tiles {args.tile_size}; "
           "means over seeds")
     print("| scene | uniform s | uniform relMSE | uniform relMSE x s | adaptive s | adaptive relMSE "
-          "| adaptive relMSE x s | ratio relMSE x s (adaptive / uniform) | adaptive estimate / true |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| adaptive relMSE x s | ratio relMSE (equal rays) | ratio relMSE x s | adaptive estimate / true |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, us, ue, as_, ae, honest in rows:
         print(f"| {name} | {us:.2f} | {ue:.4g} | {ue * us:.4g} | {as_:.2f} | {ae:.4g} | {ae * as_:.4g} "
-              f"| {ae * as_ / (ue * us):.2f} | {honest:.2f} |")
+              f"| {ae / ue:.2f} | {ae * as_ / (ue * us):.2f} | {honest:.2f} |")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     counts: list[list[int]] = []  # samples per pixel of each unit, per pass
     # Allocation basis of each pass (None: uniform): the film's for its next pass, then read
     # from the film as it is now (after the pass before the next) for the one after.
-    plans = {0: film.plan if plan_matches(film.plan, units) else None,
+    plans = {0: film.plan if adaptive and plan_matches(film.plan, units) else None,
              1: read_plan(film, units, independent_samples) if adaptive else None}
     staged: list[dict] = []    # results of each pass, by tile index
     parked: dict[int, TileResult] = {}  # tiles two passes ahead of the film, waiting to chain
