@@ -1,15 +1,16 @@
-"""Adaptive sampling: how many samples per pixel each tile gets in the next pass.
+"""Adaptive sampling: how many samples per pixel each block gets in the next pass.
 
-The image's relMSE is sum_i v_i / N_i over tiles i, where v_i is the tile's per-sample relative
-variance (summed over its pixels) and N_i its samples per pixel; a tile costs c_i rays per
-sample per pixel x its pixel count. At fixed cost sum_i C_i N_i (C_i = the tile's rays per spp)
+The blocks are the units the pass engine allocates over (tracer.tiles.block_grid inside each
+tile). The image's relMSE is sum_i v_i / N_i over blocks i, where v_i is the block's per-sample
+relative variance (summed over its pixels) and N_i its samples per pixel; a block costs c_i rays
+per sample per pixel x its pixel count. At fixed cost sum_i C_i N_i (C_i = its rays per spp)
 the error is least at N_i proportional to sqrt(v_i / C_i) (a Lagrange multiplier). Each pass
 spends the budget a uniform pass of n spp would (n x sum_i C_i rays, up to rounding) moving the
-cumulative counts towards that target, with a floor per tile (constants.ADAPTIVE_FLOOR_FRACTION).
+cumulative counts towards that target, with a floor per block (constants.ADAPTIVE_FLOOR_FRACTION).
 
 Determinism: a plan (the weights sqrt(v_i / C_i) and costs C_i) is read from the film at a fixed
 point (after pass k - 2 landed, for pass k: what the pipelined pass engine guarantees has landed
-when pass k opens), and the integer allocation is a pure function of the plan, the tiles' sample
+when pass k opens), and the integer allocation is a pure function of the plan, the blocks' sample
 counts and n. Costs are the kernel's ray counts, never wall time.
 """
 from __future__ import annotations
@@ -23,7 +24,8 @@ from .tiles import Rect
 
 def read_plan(film: Film, tiles: list[Rect], independent_samples: bool) -> np.ndarray | None:
     """The allocation basis from the film as it is now: rows (x0, y0, w, h, weight, cost) per
-    tile, or None (uniform) while some pixel has fewer than ADAPTIVE_MIN_SPP samples."""
+    rectangle of tiles (the blocks), or None (uniform) while some pixel has fewer than
+    ADAPTIVE_MIN_SPP samples."""
     if int(film.taken.min()) < C.ADAPTIVE_MIN_SPP:
         return None
     stand_in = robust_mean(film.image())
@@ -50,9 +52,9 @@ def plan_matches(plan: np.ndarray | None, tiles: list[Rect]) -> bool:
 
 
 def allocate(plan: np.ndarray | None, counts: list[int], n: int) -> list[int]:
-    """Samples per pixel of each tile in the next pass: n each without a plan; otherwise the
+    """Samples per pixel of each block in the next pass: n each without a plan; otherwise the
     floor, plus the rest of a uniform n-spp pass's cost shared in proportion to how far each
-    tile's cumulative count (counts, before this pass) lies below its target."""
+    block's cumulative count (counts, before this pass) lies below its target."""
     if plan is None or n <= 0:
         return [n] * len(counts)
     weight, cost = plan[:, 4], plan[:, 5]

@@ -27,8 +27,8 @@ class Film:
     #: (height, width) samples taken per pixel: its sample indices [0, taken) are in the sums,
     #: valid or not (state.count counts only the valid ones). The next pass continues from here.
     taken: np.ndarray = None
-    #: (height, width) rays per sample of each pixel's last pass (its tile's ray count spread
-    #: over the tile's pixels): the deterministic cost adaptive sampling weighs samples by.
+    #: (height, width) rays per sample of each pixel's last pass (its block's ray count spread
+    #: over the block's pixels): the deterministic cost adaptive sampling weighs samples by.
     ray_cost: np.ndarray = None
     #: The adaptive allocation basis of the next pass (tracer.adaptive.read_plan, read from the
     #: film two passes back), kept so that a resumed render allocates as an unbroken one; None:

@@ -4,7 +4,8 @@ A tile task is (rectangle, sample range, running sums). Each pixel's running sum
 sample order from where the previous pass stopped: float addition is not associative, so summing
 each pass on its own and adding the passes would make the image depend on how the samples were
 split into passes. Continuing the sums makes it bit-identical whatever the tile size, the pass
-split, the worker count or the order in which tiles finish.
+split, the worker count or the order in which tiles finish. An adaptive pass gives the blocks of
+a tile (block_grid) sample ranges of their own; each block's sums continue in the same way.
 """
 from __future__ import annotations
 
