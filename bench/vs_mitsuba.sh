@@ -1,32 +1,61 @@
 #!/usr/bin/env bash
-# Equal-time comparison with Mitsuba 3 (llvm_ad_rgb, path = NEE+MIS) on the smallpaint room.
-#   bash bench/vs_mitsuba.sh            (needs: apt-get install libllvm19; makes its own venv)
-# Renders the room in Mitsuba at 32, 128 and 512 spp (../shared/bench/mitsuba_ref.py) and with
-# paintfarm's default on 2 workers, and prints relMSE x seconds for each (lower is better).
+# Equal-time comparison with Mitsuba 3 (llvm_ad_rgb, path = NEE+MIS) on the smallpaint room and
+# on cornell_quad, side by side in one run:
+#   flock /tmp/paintfarm-bench.lock bash bench/vs_mitsuba.sh
+#       (needs: apt-get install libllvm19; makes its own Mitsuba venv at $MITSUBA_VENV)
+# Per scene: Mitsuba at MITSUBA_SPP (../shared/bench/mitsuba_ref.py), paintfarm's default on 2
+# workers at each of PF_SECONDS (`paintfarm convergence --configs default`), relMSE x seconds
+# for each (lower is better; the reference's own variance is subtracted), and the ratio
+# paintfarm / Mitsuba against Mitsuba's best relMSE x s of the run (< 1: paintfarm is better).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# ../shared beside the checkout; from a git worktree elsewhere, beside the main checkout.
 SHARED=${SHARED:-../shared}
+[ -d "$SHARED" ] || SHARED=$(cd "$(git rev-parse --git-common-dir)/../.." && pwd)/shared
 MIVENV=${MITSUBA_VENV:-/tmp/mitsuba-venv}
 [ -x "$MIVENV/bin/python" ] || { python3 -m venv "$MIVENV" && "$MIVENV/bin/pip" install -q mitsuba numpy; }
 PY=${PYTHON:-.venv/bin/python}
+SCENES=${SCENES:-"smallpaint cornell_quad"}
+MITSUBA_SPP=${MITSUBA_SPP:-"32 128 512"}
+PF_SECONDS=${PF_SECONDS:-"5 20"}
 OUT=$(mktemp -d)
-REF=$SHARED/refs/smallpaint_256
-for spp in 32 128 512; do
-  "$MIVENV/bin/python" "$SHARED/bench/mitsuba_ref.py" "$SHARED/scenes/smallpaint.json" "$OUT/mi_$spp" \
-    --spp "$spp" --pass-spp $((spp / 2)) > /dev/null 2>&1
+echo "machine: $(uname -m), $(nproc) cores, load average $(cut -d' ' -f1-3 /proc/loadavg)"
+for scene in $SCENES; do
+  REF=$SHARED/refs/${scene}_256
+  for spp in $MITSUBA_SPP; do
+    "$MIVENV/bin/python" "$SHARED/bench/mitsuba_ref.py" "$SHARED/scenes/$scene.json" \
+      "$OUT/mi_${scene}_$spp" --spp "$spp" --pass-spp $((spp / 2)) --size 256x256 > /dev/null 2>&1
+  done
+  for budget in $PF_SECONDS; do
+    $PY -m service.cli convergence "$SHARED/scenes/$scene.json" --reference "$REF.exr" \
+      --reference-variance "$REF.var.npy" --seconds "$budget" -o "$OUT/pf_${scene}_$budget" \
+      --configs default > /dev/null
+  done
 done
-$PY - "$OUT" "$REF" <<'PYEOF'
-import json, sys
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
+$PY - "$OUT" "$SHARED" "$SCENES" "$MITSUBA_SPP" "$PF_SECONDS" <<'PYEOF'
+import csv, json, sys
 import numpy as np
 from tracer import relmse
-out, ref = sys.argv[1], sys.argv[2]
-R = np.load(ref + ".npy").astype(float); V = np.load(ref + ".var.npy")
-for spp in (32, 128, 512):
-    meta = json.load(open(f"{out}/mi_{spp}.json"))
-    e = relmse(np.load(f"{out}/mi_{spp}.npy").astype(float), R, V)
-    print(f"mitsuba {spp:4d} spp {meta['seconds']:6.1f} s relMSE {e:.4g} relMSE x s {e * meta['seconds']:.4g}")
+out, shared, scenes, mi_spp, pf_seconds = sys.argv[1:]
+print("| scene | renderer | spp | seconds | relMSE | relMSE x s | paintfarm / Mitsuba |")
+print("|---|---|---|---|---|---|---|")
+for scene in scenes.split():
+    ref = f"{shared}/refs/{scene}_256"
+    R = np.load(ref + ".npy").astype(float)
+    V = np.load(ref + ".var.npy")
+    mitsuba = []
+    for spp in mi_spp.split():
+        meta = json.load(open(f"{out}/mi_{scene}_{spp}.json"))
+        e = relmse(np.load(f"{out}/mi_{scene}_{spp}.npy").astype(float), R, V)
+        mitsuba.append((int(spp), meta["seconds"], e))
+    best = min(s * e for _, s, e in mitsuba)
+    for spp, s, e in mitsuba:
+        print(f"| {scene} | Mitsuba 3 | {spp} | {s:.1f} | {e:.4g} | {s * e:.4g} | |")
+    for budget in pf_seconds.split():
+        rows = list(csv.DictReader(open(f"{out}/pf_{scene}_{budget}/convergence.csv")))
+        last = rows[-1]
+        s, e = float(last["seconds"]), float(last["relmse"])
+        print(f"| {scene} | paintfarm default, 2 workers, {budget} s budget | {last['spp']} | "
+              f"{s:.1f} | {e:.4g} | {s * e:.4g} | **{s * e / best:.2f}** |")
 PYEOF
-for budget in 5 20; do
-  $PY -m service.cli convergence --reference "$REF.exr" --reference-variance "$REF.var.npy" \
-    --seconds "$budget" -o "$OUT/pf_$budget" --configs default | grep "^default"
-done
