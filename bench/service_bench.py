@@ -2,11 +2,17 @@
 on the same pool size; and the time from POST to the first preview image (warm, cold caches).
 
     flock /tmp/paintfarm-bench.lock .venv/bin/python bench/service_bench.py \
-        [--size 256] [--spp 64] [--workers 2] [--repeats 5] [--no-cold] [--nice-compare]
+        [--size 256] [--spp 64] [--workers 2] [--repeats 5] [--no-cold] [--nice-compare] \
+        [--compare-root OTHER_CHECKOUT]
 
-One warm server; then --repeats pairs of (`paintfarm bench`, the same scene and spp as a service
-job whose PNG a viewer fetches every --poll seconds), the order alternating pair by pair so a
-drift in the machine's load falls on both sides alike. Prints every pair and the medians.
+One warm server; then --repeats rounds of `paintfarm bench`, the same bench at the service's
+worker niceness (PAINTFARM_WORKER_NICE, 10: on a shared host nice-10 workers yield to other
+work that nice-0 bench workers take from, so this is the like-for-like figure), and the same
+scene and spp as a service job whose PNG a viewer fetches every --poll seconds; with
+--compare-root, also the job on a server running that checkout's code (before/after side by
+side). The order rotates round by round so a drift in the machine's load falls on all alike.
+Prints every round and the medians, and the service process's CPU seconds per job (what the
+service spends beside the workers: a figure the machine's load barely moves).
 """
 import argparse
 import json
@@ -57,9 +63,15 @@ def viewed_job(server: Server, size: int, spp: int, poll: float):
         return wall, sorted(latencies), wait_job(c, job["id"])
 
 
-def bench_sps(size: int, spp: int, workers: int) -> float:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a process so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def bench_sps(size: int, spp: int, workers: int, nice: int = 0) -> float:
     out = subprocess.run(
-        [sys.executable, "-m", "service.cli", "bench", "--size", f"{size}x{size}", "--spp",
+        (["nice", "-n", str(nice)] if nice else []) + [sys.executable, "-m", "service.cli", "bench", "--size", f"{size}x{size}", "--spp",
          str(spp), "--workers", str(workers), "--json"], cwd=ROOT, check=True,
         capture_output=True, text=True).stdout
     return json.loads(out)["samples_per_s"]
@@ -79,6 +91,10 @@ def main() -> None:
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache first preview")
     ap.add_argument("--nice-compare", action="store_true",
                     help="also one job with workers at nice 0, for the viewer's latency")
+    ap.add_argument("--worker-nice", type=int, default=10,
+                    help="PAINTFARM_WORKER_NICE of the servers, and the niced bench's nice")
+    ap.add_argument("--compare-root", type=Path,
+                    help="another checkout (e.g. a git worktree of main): its server's job too")
     args = ap.parse_args()
     samples = args.size * args.size * args.spp
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, load average "
@@ -93,27 +109,44 @@ def main() -> None:
                 cold_s = first_preview(cold, 512)
             finally:
                 cold.stop()
-        server = Server(Path(tmp) / "warm", workers=args.workers).start()
+        env = {"PAINTFARM_WORKER_NICE": str(args.worker_nice)}
+        servers = {"service": Server(Path(tmp) / "warm", workers=args.workers, env=env)}
+        if args.compare_root:
+            servers["compare"] = Server(Path(tmp) / "compare", workers=args.workers, env=env,
+                                        root=args.compare_root.resolve())
+        kinds = ["bench", f"bench nice {args.worker_nice}", *servers]
+        rounds, lat, cpu, record = [], [], {k: [] for k in servers}, None
         try:
-            first_preview(server, 64)  # load the kernel into every worker
-            warm_s = min(first_preview(server, 512) for _ in range(3))
-            pairs, lat, record = [], [], None
+            for server in servers.values():
+                server.start()
+                first_preview(server, 64)  # load the kernel into every worker
+            warm_s = min(first_preview(servers["service"], 512) for _ in range(3))
             for k in range(args.repeats):
-                order = ("bench", "service") if k % 2 == 0 else ("service", "bench")
+                order = kinds[k % len(kinds):] + kinds[:k % len(kinds)]
                 got = {}
                 for what in order:
                     if what == "bench":
                         got[what] = bench_sps(args.size, args.spp, args.workers)
+                    elif what.startswith("bench nice"):
+                        got[what] = bench_sps(args.size, args.spp, args.workers, args.worker_nice)
                     else:
-                        wall, lat_k, record = viewed_job(server, args.size, args.spp, args.poll)
+                        pid = servers[what].proc.pid
+                        c0 = cpu_seconds(pid)
+                        wall, lat_k, rec = viewed_job(servers[what], args.size, args.spp, args.poll)
+                        cpu[what].append(cpu_seconds(pid) - c0)
                         got[what] = samples / wall
-                        lat += lat_k
-                pairs.append((got["bench"], got["service"]))
-                print(f"pair {k + 1} ({order[0]} first): bench {got['bench']:,.0f} samples/s, "
-                      f"service {got['service']:,.0f}, service / bench "
-                      f"{got['service'] / got['bench']:.3f}", flush=True)
+                        # The record's own span: the same job less the viewer's poll interval.
+                        got[f"{what} record"] = samples / (rec["finished_at"] - rec["created_at"])
+                        if what == "service":
+                            lat += lat_k
+                            record = rec
+                rounds.append(got)
+                print(f"round {k + 1} ({order[0]} first): " + ", ".join(
+                    f"{w} {got[w]:,.0f}" for w in kinds) + " samples/s; service / bench "
+                    f"{got['service'] / got['bench']:.3f}", flush=True)
         finally:
-            server.stop()
+            for server in servers.values():
+                server.stop()
         lat0 = []
         if args.nice_compare:
             s0 = Server(Path(tmp) / "nice0", workers=args.workers,
@@ -124,17 +157,27 @@ def main() -> None:
             finally:
                 s0.stop()
     lat.sort()
-    ratios = [s / b for b, s in pairs]
+    med = {w: statistics.median(r[w] for r in rounds) for w in kinds}
     print("| measure | value |\n|---|---|")
-    print(f"| paintfarm bench samples/s, median of {len(pairs)} | "
-          f"{statistics.median(b for b, _ in pairs):,.0f} |")
-    print(f"| service job samples/s (POST to done, wall), median | "
-          f"{statistics.median(s for _, s in pairs):,.0f} |")
+    for w in kinds:
+        name = {"bench": "`paintfarm bench` samples/s",
+                "service": "service job samples/s (POST to done, wall)",
+                "compare": f"the same job on {args.compare_root} samples/s"}.get(
+                    w, f"`paintfarm bench` at nice {args.worker_nice} samples/s")
+        print(f"| {name}, median of {len(rounds)} | {med[w]:,.0f} |")
+    for w in servers:
+        for base in kinds[:2]:
+            for span in ("", " record"):
+                ratios = [r[w + span] / r[base] for r in rounds]
+                what = ("POST to done seen by the viewer" if not span else
+                        "created to finished in the job record")
+                print(f"| {w} / {base}, {what}, median of the rounds (min - max) | "
+                      f"**{statistics.median(ratios):.3f}** ({min(ratios):.3f} - "
+                      f"{max(ratios):.3f}) |")
+        print(f"| {w} process CPU per job, median | {statistics.median(cpu[w]):.2f} s |")
     print(f"| service job samples/s (render time in the job record), last | "
           f"{record['samples_per_s']:,.0f} |")
-    print(f"| service / bench, median of the pairs (min - max) | **{statistics.median(ratios):.3f}** "
-          f"({min(ratios):.3f} - {max(ratios):.3f}) |")
-    for nice, values in ((10, lat), (0, sorted(lat0))):
+    for nice, values in ((args.worker_nice, lat), (0, sorted(lat0))):
         if values:
             print(f"| viewer's PNG + record poll during the job, workers nice {nice}, median / p95 / "
                   f"max | {pct(values, 0.5):.1f} / {pct(values, 0.95):.1f} / {pct(values, 1):.1f} ms |")

@@ -51,6 +51,9 @@ class Job:
     version: int = 0          # bumps whenever the record or the film changes
     film_version: int = 0     # bumps when a pass lands in the film
     image_cache: dict = field(default_factory=dict)
+    #: Held while an image of the job is encoded (not job.lock: a pass landing must not wait
+    #: behind an encode, or the pass engine stops handing out tiles for that long).
+    encode_lock: threading.Lock = field(default_factory=threading.Lock)
     updated: threading.Condition = field(default_factory=threading.Condition)
     #: (event loop, future) of async watchers (event streams), woken at the next change.
     waiters: list = field(default_factory=list)
@@ -196,14 +199,18 @@ class JobManager:
     def image(self, job_id: str, fmt: str, exposure: float) -> tuple[bytes, str, float]:
         """(file bytes, ETag, Last-Modified time) of the job's current image."""
         job = self.get(job_id)
-        with job.lock:
-            if job.film is None or job.record.passes_done == 0:
-                raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
-            key = (job.film_version, fmt, exposure)
-            if key not in job.image_cache:
-                job.image_cache = {key: encode_image(job.film.image(), fmt, exposure)}
-            etag = f'"{job_id}-{job.film_version}-{fmt}-{exposure:g}"'
-            return job.image_cache[key], etag, job.record.image_at
+        with job.encode_lock:  # one encode per film version, however many viewers ask
+            with job.lock:  # a consistent snapshot; the encode runs without job.lock
+                if job.film is None or job.record.passes_done == 0:
+                    raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
+                version, image_at = job.film_version, job.record.image_at
+                key = (version, fmt, exposure)
+                data = job.image_cache.get(key)
+                linear = job.film.image() if data is None else None
+            if data is None:
+                data = encode_image(linear, fmt, exposure)
+                job.image_cache = {key: data}
+            return data, f'"{job_id}-{version}-{fmt}-{exposure:g}"', image_at
 
     def linear_image(self, job_id: str) -> tuple[np.ndarray, int, float]:
         """(mean linear radiance as float32, film version, time it landed) of the job's current
@@ -383,8 +390,6 @@ class JobManager:
         independent = job.scene.render.sampler == "random"
         with job.lock:
             film = job.film
-            for r in results:
-                film.store(r)
             core_seconds = 0.0
             for r in results:
                 film.store(r)
