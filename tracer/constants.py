@@ -107,3 +107,9 @@ BVH_SLAB_GROWTH = 1.0 + 2.0 * (3 * 2.0 ** -53) / (1.0 - 3 * 2.0 ** -53)
 # --- Display --------------------------------------------------------------------------------------
 #: Default tile edge in pixels.
 DEFAULT_TILE_SIZE = 32
+#: PNG encoding (pixels are the same whatever these are): libpng's row filters "none" and "sub"
+#: (0x08 | 0x10) at zlib level 1 encode a 256x256 preview in 5-7 ms against 14-20 ms for the
+#: defaults (all five filters, level 6), for files 3-15% larger; the service encodes a preview
+#: after every pass a viewer asks for, on the CPU its workers render with.
+PNG_FILTERS = 0x08 | 0x10
+PNG_COMPRESSION_LEVEL = 1

@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
+from . import constants as C
+
 
 class ImageError(RuntimeError):
     pass
@@ -29,6 +31,8 @@ def write_image(path: str | Path, linear: np.ndarray, exposure: float = 0.0) -> 
     else:
         pixels = np.ascontiguousarray(to_display(linear, exposure))
         spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], 3, "uint8")
+        spec.attribute("png:filter", C.PNG_FILTERS)
+        spec.attribute("png:compressionLevel", C.PNG_COMPRESSION_LEVEL)
     out = oiio.ImageOutput.create(path)
     if out is None:
         raise ImageError(f"cannot write {path}: {oiio.geterror()}")
