@@ -70,10 +70,10 @@ def cpu_seconds(pid: int) -> float:
 
 
 def bench_sps(size: int, spp: int, workers: int, nice: int = 0) -> float:
-    out = subprocess.run(
-        (["nice", "-n", str(nice)] if nice else []) + [sys.executable, "-m", "service.cli", "bench", "--size", f"{size}x{size}", "--spp",
-         str(spp), "--workers", str(workers), "--json"], cwd=ROOT, check=True,
-        capture_output=True, text=True).stdout
+    cmd = [sys.executable, "-m", "service.cli", "bench", "--size", f"{size}x{size}", "--spp",
+           str(spp), "--workers", str(workers), "--json"]
+    out = subprocess.run((["nice", "-n", str(nice)] if nice else []) + cmd, cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout
     return json.loads(out)["samples_per_s"]
 
 
