@@ -1,12 +1,28 @@
-"""The one njit configuration every kernel uses.
+"""The njit configurations every kernel uses.
 
-- ``inline="always"``: every helper is inlined into its caller at Numba IR level, so the path
-  loop is one body for LLVM. Without it Numba calls each helper through its full argument list
-  (arrays passed as structs, tuples returned through memory): 0.75x the C++ baseline's speed
-  against 0.89x with it (bench/vs_cpp.sh, same machine, same session).
+Two decorators, one set of options:
+
+- ``kernel`` (``inline="always"``): inlined into its caller at Numba IR level, so the path loop
+  is one body for LLVM and a feature flag that is off deletes its code before LLVM sees it.
+  Without it Numba calls a helper through its full argument list (arrays passed as structs,
+  tuples returned through memory): the Cornell box (triangles in a linear loop) traced 3x
+  fewer samples/s with the triangle helpers called rather than inlined.
+- ``shared_kernel``: compiled once on its own (its own ``kernel`` helpers inlined into it),
+  cached on disk, and called by every specialised variant: a new feature set does not compile
+  it again. For the sample generators (called ~9 times a bounce, each call site pulling in the
+  whole Sobol'/Halton/random chain), Numba-IR inlining was most of the compile time:
+  smallpaint's kernel compiled in 34.8 s all inlined, 11.8 s with them shared (same bits,
+  README "Cold start"). The BVH traversal stays inlined: called, a 72-triangle mesh scene
+  traced 0.72x the samples/s (one run on a busy machine), for 18 s instead of 74 s compiling. They return no raw product a caller could fuse into a
+  multiply-add (a sample is an integer times 2^-53, exact), so calling rather than inlining
+  them changes no bit: tests/tracer/test_kernel_variants.py renders scenes of every feature
+  against images of the all-inlined kernels.
+
+Options both share:
 - ``fastmath={"contract"}``: lets LLVM fuse a*b+c into FMA instructions, as GCC does by default
-  (-ffp-contract=fast); 0.89x -> 1.03x. Only contraction: no flag that assumes NaN away (the film's
-  invalid-sample check relies on NaN) or reassociates sums (results stay bit-reproducible).
+  (-ffp-contract=fast); 0.89x -> 1.03x the C++ baseline. Only contraction: no flag that assumes
+  NaN away (the film's invalid-sample check relies on NaN) or reassociates sums (results stay
+  bit-reproducible).
 - ``error_model="numpy"``: no ZeroDivisionError checks in the inner loops; a division by zero
   gives inf or NaN, which the invalid-sample check catches.
 - ``cache=True``: compiled code is kept on disk, in a folder versioned by the kernel sources.
@@ -19,4 +35,7 @@ from ..cache import cache_dir
 # Every kernel's cache lives in the folder of this exact kernel source version (tracer.cache).
 numba.config.CACHE_DIR = str(cache_dir())
 
-kernel = njit(cache=True, error_model="numpy", nogil=True, inline="always", fastmath={"contract"})
+_OPTIONS = dict(cache=True, error_model="numpy", nogil=True, fastmath={"contract"})
+
+kernel = njit(inline="always", **_OPTIONS)
+shared_kernel = njit(**_OPTIONS)

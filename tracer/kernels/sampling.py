@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import constants as C
 from . import codes
-from .jit import kernel
+from .jit import kernel, shared_kernel
 from .sobol import sobol_dim
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -63,12 +63,12 @@ def seed_key(seed):
     return mix64(np.uint64(seed) + GOLDEN)
 
 
-@kernel
+@shared_kernel
 def pixel_key(seed_hash, pixel_index):
     return mix64(seed_hash ^ mix64(np.uint64(pixel_index) * PIXEL_STREAM + ONE))
 
 
-@kernel
+@shared_kernel
 def sample_key(pix_key, sample_index):
     return mix64(pix_key + mix64(np.uint64(sample_index) * SAMPLE_STREAM + ONE))
 
@@ -94,7 +94,7 @@ def radical_inverse(base, index):
     return min(reversed_digits * inv_base_m, C.ONE_MINUS_EPSILON)
 
 
-@kernel
+@shared_kernel
 def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
     """Dimension dim of sample sample_index of the pixel whose hash is pix_key; in [0, 1)."""
     if sampler == codes.SAMPLER_SOBOL:
