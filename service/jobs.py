@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from tracer import (DEFAULT_SCENE, Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
-                    parse_scene, pass_schedule, tile_grid, warm_up)
+                    parse_scene, pass_schedule, tile_grid)
+from workers.compiler import KernelCompiler
 from workers.passes import run_passes
 
 from .config import Settings
@@ -88,6 +89,8 @@ class JobManager:
         self.version = 0
         self._listeners: set = set()
         self._listeners_lock = threading.Lock()
+        #: Compiles each new feature set's kernel in a process of its own, all at once.
+        self.compiler = KernelCompiler(nice=settings.worker_nice)
         for record in store.load_all():
             self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)
@@ -95,13 +98,14 @@ class JobManager:
         if settings.prewarm:
             threading.Thread(target=self._prewarm, name="kernel-prewarm", daemon=True).start()
 
-    @staticmethod
-    def _prewarm() -> None:
-        # The room first: most course scenes share its features, and Numba compiles one kernel
-        # at a time per process, so a job's first compile waits behind whatever prewarm is on.
+    def _prewarm(self) -> None:
+        # The room first: most course scenes share its features. One scene at a time, so the
+        # prewarm holds one compile process and a job's new feature set never waits behind it.
         for name in sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE):
+            if self._stopping.is_set():
+                return
             try:
-                warm_up(compile_scene(load_scene(name)))
+                self.compiler.compile(compile_scene(load_scene(name)))
             except Exception:  # a cache that cannot be written only costs speed later
                 pass
 
@@ -272,6 +276,7 @@ class JobManager:
                 job.cancel.set()
         for t in list(self._threads.values()):
             t.join(timeout=10)
+        self.compiler.shutdown()
 
     # --- scheduling -------------------------------------------------------------------------------
     def _schedule(self, spp: int) -> list[int]:
@@ -329,7 +334,9 @@ class JobManager:
         rec = job.record
         try:
             compiled = compile_scene(job.scene)
-            warm_up(compiled)  # compile here once, so workers load the kernel from the disk cache
+            # Compiled once in a compile process (at once with other jobs' new feature sets);
+            # the workers load it from the disk cache.
+            self.compiler.compile(compiled)
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()

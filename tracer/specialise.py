@@ -52,10 +52,33 @@ def kernel_module(features: Features):
     return _loaded[features]
 
 
+def variant_name(features: Features) -> str:
+    """The variant's module (and file) name: its features and a hash of its text."""
+    digest = hashlib.sha256(variant_source(features).encode()).hexdigest()[:16]
+    return f"paintfarm_kernel_{features.tag()}_{digest}"
+
+
+def _ready_marker(features: Features) -> Path:
+    return cache_dir() / f"{variant_name(features)}.ready"
+
+
+def kernel_ready(features: Features) -> bool:
+    """Has some process compiled this variant's tile kernel into the disk cache (so a process
+    that needs it loads it in about a second instead of compiling)?"""
+    return _ready_marker(features).exists()
+
+
+def mark_ready(features: Features) -> None:
+    """Record that the variant's tile kernel is in the disk cache (after it ran once)."""
+    marker = _ready_marker(features)
+    if not marker.exists():
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+
+
 def _import_variant(features: Features):
     src = variant_source(features)
-    digest = hashlib.sha256(src.encode()).hexdigest()[:16]
-    name = f"paintfarm_kernel_{features.tag()}_{digest}"
+    name = variant_name(features)
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.py"

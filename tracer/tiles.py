@@ -15,7 +15,7 @@ import numpy as np
 
 from . import constants as C
 from .compile import CompiledScene
-from .specialise import tile_kernel
+from .specialise import mark_ready, tile_kernel
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,10 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
 
 
 def warm_up(scene: CompiledScene) -> float:
-    """Load (or compile) the scene's kernel and run it on one sample; returns seconds taken."""
+    """Load (or compile) the scene's kernel and run it on one sample; returns seconds taken.
+    Afterwards the kernel is in the disk cache: specialise.kernel_ready says so to every
+    process (workers.compiler skips its compile processes then)."""
     t0 = time.perf_counter()
     render_tile(scene, 0, 0, 1, 1, 0, 1)
+    mark_ready(scene.features)
     return time.perf_counter() - t0

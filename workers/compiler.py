@@ -1,0 +1,97 @@
+"""Kernel compiles in a small pool of their own processes, all at once.
+
+Numba compiles a kernel holding the GIL, and tracer.specialise compiles one variant at a time
+per process: compiled in the service process, a batch of six feature sets waited for six
+compiles end to end before its last first image. Here every distinct feature set is compiled
+in a process of this pool as soon as a job asks for it; a job whose feature set is compiling
+already waits on that same compile, and one whose kernel is on disk already (this session or
+an earlier one: specialise.kernel_ready) does not wait for a compile process at all. A compile
+leaves the kernel in the disk cache (tracer.cache), where the render workers load it, so every
+job still runs on the one kernel of its feature set.
+
+The processes run at the render workers' lower CPU priority (nice), so the API stays responsive
+while they compile; they stay up between compiles, so the helpers every variant shares
+(kernels.jit.shared_kernel) are loaded once per process.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from tracer import CompiledScene, Features, warm_up
+from tracer.specialise import kernel_ready
+
+
+def _lower_priority(nice: int) -> None:
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # not permitted here: compile at the same priority
+            pass
+
+
+def _compile(scene: CompiledScene) -> float:
+    """In a compile process: the scene's kernel into the disk cache; seconds taken."""
+    return warm_up(scene)
+
+
+def default_processes() -> int:
+    """One compile process per core (a compile is single-threaded; more at once on fewer cores
+    only delays the first of them), and one more for the service's prewarm, which holds at most
+    one."""
+    return (os.cpu_count() or 1) + 1
+
+
+class KernelCompiler:
+    def __init__(self, processes: int | None = None, nice: int = 0):
+        if processes is not None and processes < 1:
+            raise ValueError("processes: must be >= 1")
+        self._processes = processes or default_processes()
+        self._nice = nice
+        self._lock = threading.Lock()
+        self._pool: ProcessPoolExecutor | None = None  # started on the first compile
+        self._compiles: dict[Features, Future] = {}
+        self.compiles_started = 0
+
+    def ensure(self, scene: CompiledScene) -> Future:
+        """A future done once the scene's kernel is in the disk cache (its result: seconds the
+        compile took, 0.0 when nothing was compiled). Failed compiles are tried again."""
+        features = scene.features
+        with self._lock:
+            known = self._compiles.get(features)
+            if known is not None and not (known.done() and known.exception() is not None):
+                return known
+            if kernel_ready(features):
+                future: Future = Future()
+                future.set_result(0.0)
+            else:
+                future = self._submit(scene)
+            self._compiles[features] = future
+            return future
+
+    def compile(self, scene: CompiledScene) -> float:
+        """Wait until the scene's kernel is in the disk cache; seconds the compile took."""
+        return self.ensure(scene).result()
+
+    def _submit(self, scene: CompiledScene) -> Future:
+        for attempt in range(2):
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(self._processes, mp_context=mp.get_context("spawn"),
+                                                 initializer=_lower_priority, initargs=(self._nice,))
+            try:
+                future = self._pool.submit(_compile, scene)
+                self.compiles_started += 1
+                return future
+            except BrokenProcessPool:  # a compile process died: start a fresh pool once
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+        raise RuntimeError("the kernel compile pool cannot start processes")
+
+    def shutdown(self) -> None:
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
