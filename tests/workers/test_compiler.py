@@ -1,0 +1,54 @@
+"""Kernel compiles in their own processes (workers.compiler): the kernel a compile process
+leaves in the disk cache is the one another process loads, and a feature set compiles once."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from tracer import compile_scene, parse_scene
+from tracer.specialise import kernel_ready
+from workers.compiler import KernelCompiler
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = json.loads((ROOT / "tests" / "data" / "feature_scenes.json").read_text())
+
+#: Run in a fresh process: render a tile of the planes-only scene; print Numba's cache counters.
+LOAD = """
+import json, sys
+from tracer import compile_scene, parse_scene, render_tile
+from tracer.specialise import tile_kernel
+scene = compile_scene(parse_scene(json.loads(sys.argv[1])))
+r = render_tile(scene, 0, 0, 8, 8, 0, 2)
+stats = tile_kernel(scene.features).stats
+print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values()),
+                  "sum": float(r.state.sum_a.sum() + r.state.sum_b.sum())}))
+"""
+
+
+def _load_elsewhere(scene: dict, env: dict) -> dict:
+    out = subprocess.run([sys.executable, "-c", LOAD, json.dumps(scene)], cwd=ROOT, env=env,
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_a_compile_process_leaves_a_kernel_another_process_loads(tmp_path, monkeypatch):
+    import os
+    monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))  # nothing compiled
+    scene = compile_scene(parse_scene(SCENES["planes_only"]))
+    assert not kernel_ready(scene.features)
+    compiler = KernelCompiler(processes=2)
+    try:
+        first, again = compiler.ensure(scene), compiler.ensure(scene)
+        assert first is again  # one compile per feature set, however many jobs wait on it
+        assert first.result() > 0.0
+        assert compiler.compiles_started == 1
+    finally:
+        compiler.shutdown()
+    assert kernel_ready(scene.features)
+    loaded = _load_elsewhere(SCENES["planes_only"], dict(os.environ))
+    assert loaded["misses"] == 0 and loaded["hits"] >= 1, loaded
+    assert loaded["sum"] > 0.0
+    # A new compiler (a restarted service) finds the kernel on disk: no compile process at all.
+    fresh = KernelCompiler()
+    assert fresh.compile(scene) == 0.0 and fresh.compiles_started == 0
+    fresh.shutdown()
