@@ -99,9 +99,12 @@ class JobManager:
             threading.Thread(target=self._prewarm, name="kernel-prewarm", daemon=True).start()
 
     def _prewarm(self) -> None:
-        # The room first: most course scenes share its features. One scene at a time, so the
-        # prewarm holds one compile process and a job's new feature set never waits behind it.
-        for name in sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE):
+        # The room first: most course scenes share its features. One scene at a time, and only
+        # while no job's compile is waiting, so the prewarm holds at most one compile process
+        # and takes no core from a batch's new feature sets.
+        for i, name in enumerate(sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE)):
+            while i and self.compiler.busy() and not self._stopping.is_set():
+                time.sleep(0.5)
             if self._stopping.is_set():
                 return
             try:

@@ -72,6 +72,11 @@ class KernelCompiler:
             self._compiles[features] = future
             return future
 
+    def busy(self) -> bool:
+        """Is any compile running or waiting?"""
+        with self._lock:
+            return any(not f.done() for f in self._compiles.values())
+
     def compile(self, scene: CompiledScene) -> float:
         """Wait until the scene's kernel is in the disk cache; seconds the compile took."""
         return self.ensure(scene).result()
