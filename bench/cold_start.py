@@ -1,0 +1,106 @@
+"""Cold start: how long a fresh machine (an empty kernel cache) takes to its first images.
+
+  flock /tmp/paintfarm-bench.lock .venv/bin/python bench/cold_start.py [--tree PATH] [--only a,b,c]
+
+Every measurement gets a fresh PAINTFARM_CACHE_DIR (nothing compiled) and runs the code of the
+checkout at --tree (default: this one; give an older checkout to compare):
+  (a) `paintfarm render` of the room, 1 spp: the command's wall time, start to image written;
+  (b) a fresh `paintfarm serve` (prewarm on, as shipped), a scene POSTed as soon as /health
+      answers: seconds to its first PNG, for the room (a built-in scene the prewarm compiles
+      first) and for a scene of features no built-in scene has (spheres of glass);
+  (c) the same fresh service, six jobs of six distinct feature sets POSTed at once
+      (tests/data/feature_scenes.json): seconds from the POST to each one's first PNG.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tests.service.conftest import Server  # noqa: E402
+
+SCENES = json.loads((ROOT / "tests" / "data" / "feature_scenes.json").read_text())
+
+
+def fresh_env(tmp: Path) -> dict:
+    cache = Path(tempfile.mkdtemp(dir=tmp, prefix="cache-"))
+    return {**os.environ, "PAINTFARM_CACHE_DIR": str(cache)}
+
+
+def cli_render(tree: Path, tmp: Path) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "service.cli", "render", "smallpaint.json", "--spp", "1",
+                    "--workers", "2", "--quiet", "-o", str(tmp / "a.png")], cwd=tree,
+                   env=fresh_env(tmp), check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def first_images(client: httpx.Client, scenes: dict[str, dict], timeout: float = 600) -> dict:
+    """POST every scene at once; name -> seconds from its POST to its first PNG."""
+    posted = {}
+    for name, scene in scenes.items():
+        r = client.post("/jobs", json={"scene": scene, "name": name})
+        r.raise_for_status()
+        posted[name] = (r.json()["id"], time.perf_counter())
+    out: dict[str, float] = {}
+    deadline = time.perf_counter() + timeout
+    while len(out) < len(posted) and time.perf_counter() < deadline:
+        for name, (job_id, t0) in posted.items():
+            if name not in out and client.get(f"/jobs/{job_id}/image.png").status_code == 200:
+                out[name] = round(time.perf_counter() - t0, 1)
+        time.sleep(0.1)
+    return out
+
+
+def service(tree: Path, tmp: Path, scenes: dict[str, dict]) -> dict:
+    data = Path(tempfile.mkdtemp(dir=tmp, prefix="data-"))
+    server = Server(data, workers=2, env=fresh_env(tmp), root=tree).start()
+    try:
+        with server.client() as client:
+            return first_images(client, scenes)
+    finally:
+        server.stop()
+
+
+def room() -> dict:
+    d = json.loads((ROOT / "tracer" / "scenes" / "smallpaint.json").read_text())
+    d["render"].update(width=64, height=64, spp=4)
+    return d
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tree", type=Path, default=ROOT, help="checkout whose code runs")
+    ap.add_argument("--only", default="a,b,c", help="which measurements (a, b, c)")
+    args = ap.parse_args()
+    only = set(args.only.split(","))
+    print(f"tree {args.tree}  machine {platform.machine()} {os.cpu_count()} cores  "
+          f"load {os.getloadavg()[0]:.2f}", flush=True)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        if "a" in only:
+            print(f"(a) paintfarm render, room, 1 spp, fresh: {cli_render(args.tree, tmp):.1f} s", flush=True)
+        if "b" in only:
+            for name, scene in [("room", room()), ("spheres_glass", SCENES["spheres_glass"])]:
+                t = service(args.tree, tmp, {name: scene})
+                print(f"(b) fresh service, POST {name} -> first PNG: {t.get(name, 'timeout')} s", flush=True)
+        if "c" in only:
+            t = service(args.tree, tmp, SCENES)
+            print("(c) fresh service, 6 feature sets POSTed at once -> first PNG each (s): "
+                  + ", ".join(f"{n} {t.get(n, 'timeout')}" for n in SCENES)
+                  + f"; last {max(t.values(), default=float('nan'))}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
