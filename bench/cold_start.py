@@ -47,12 +47,15 @@ def cli_render(tree: Path, tmp: Path) -> float:
 
 
 def first_images(client: httpx.Client, scenes: dict[str, dict], timeout: float = 600) -> dict:
-    """POST every scene at once; name -> seconds from its POST to its first PNG."""
-    posted = {}
+    """POST every scene at once; name -> seconds from its POST to its first PNG, and "post_s"
+    -> the slowest POST's answer time (a service compiling in its own process answers late)."""
+    posted, slowest = {}, 0.0
     for name, scene in scenes.items():
+        t0 = time.perf_counter()
         r = client.post("/jobs", json={"scene": scene, "name": name})
         r.raise_for_status()
-        posted[name] = (r.json()["id"], time.perf_counter())
+        posted[name] = (r.json()["id"], t0)
+        slowest = max(slowest, time.perf_counter() - t0)
     out: dict[str, float] = {}
     deadline = time.perf_counter() + timeout
     while len(out) < len(posted) and time.perf_counter() < deadline:
@@ -60,6 +63,7 @@ def first_images(client: httpx.Client, scenes: dict[str, dict], timeout: float =
             if name not in out and client.get(f"/jobs/{job_id}/image.png").status_code == 200:
                 out[name] = round(time.perf_counter() - t0, 1)
         time.sleep(0.1)
+    out["post_s"] = round(slowest, 2)
     return out
 
 
@@ -67,7 +71,7 @@ def service(tree: Path, tmp: Path, scenes: dict[str, dict]) -> dict:
     data = Path(tempfile.mkdtemp(dir=tmp, prefix="data-"))
     server = Server(data, workers=2, env=fresh_env(tmp), root=tree).start()
     try:
-        with server.client() as client:
+        with httpx.Client(base_url=server.url, timeout=300) as client:
             return first_images(client, scenes)
     finally:
         server.stop()
@@ -94,12 +98,14 @@ def main() -> None:
         if "b" in only:
             for name, scene in [("room", room()), ("spheres_glass", SCENES["spheres_glass"])]:
                 t = service(args.tree, tmp, {name: scene})
-                print(f"(b) fresh service, POST {name} -> first PNG: {t.get(name, 'timeout')} s", flush=True)
+                print(f"(b) fresh service, POST {name} -> first PNG: {t.get(name, 'timeout')} s "
+                      f"(POST answered in {t['post_s']} s)", flush=True)
         if "c" in only:
             t = service(args.tree, tmp, SCENES)
             print("(c) fresh service, 6 feature sets POSTed at once -> first PNG each (s): "
                   + ", ".join(f"{n} {t.get(n, 'timeout')}" for n in SCENES)
-                  + f"; last {max(t.values(), default=float('nan'))}", flush=True)
+                  + f"; slowest POST answered in {t.pop('post_s')} s; last first PNG "
+                  f"{max(t.values(), default=float('nan'))} s", flush=True)
 
 
 if __name__ == "__main__":
