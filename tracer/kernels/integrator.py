@@ -95,6 +95,59 @@ def closest_hit(geometry, o, d, leaving, inward):
 
 
 @kernel
+def light_visible(geometry, o, d, leaving, inward, target):
+    """closest_hit(geometry, o, d, leaving, inward)[1] == target, without finding the closest
+    hit: the target's own distance first, then the search stops at the first surface that would
+    come before it (an any-hit test, as a shadow ray needs). The same answer bit for bit: a
+    surface comes before the target if it is nearer, or as near with a lower id (closest_hit
+    keeps the lower id on a tie), and it skips the same surfaces as closest_hit. (In the room
+    most shadow rays reach the light, so the early stop gains little there; it pays where
+    occluders are many.)"""
+    if HAS_BVH:
+        # The BVH's traversal order decides which hits it meets first; keep its closest hit.
+        return closest_hit(geometry, o, d, leaving, inward)[1] == target
+    spheres, planes, tris = geometry[0], geometry[3], geometry[6]
+    ns = spheres.shape[0]
+    nt = tris.shape[0]
+    if HAS_TRIANGLES:
+        frame = ray_frame(d)
+    if target < ns:
+        t_target = sphere_distance(spheres, target, o, d, leaving, inward)
+        visible = t_target > 0.0 and t_target < INF
+    elif HAS_TRIANGLES:
+        t_target = triangle_distance(tris, target - ns, o, frame)
+        visible = target != leaving and t_target < INF
+    else:
+        t_target = INF
+        visible = False
+    if HAS_SPHERES:
+        i = 0
+        while visible and i < ns:
+            if i != target:
+                t = sphere_distance(spheres, i, o, d, leaving, inward)
+                if t > 0.0 and (t < t_target or (t == t_target and i < target)):
+                    visible = False
+            i += 1
+    if HAS_TRIANGLES:
+        k = 0
+        while visible and k < nt:
+            if ns + k != leaving and ns + k != target:
+                t = triangle_distance(tris, k, o, frame)
+                if t < t_target or (t == t_target and ns + k < target):
+                    visible = False
+            k += 1
+    if HAS_PLANES:
+        j = 0
+        while visible and j < planes.shape[0]:  # ids above every light's: a nearer plane blocks
+            if ns + nt + j != leaving:
+                if plane_distance(planes[j, 0], planes[j, 1], planes[j, 2], planes[j, 3], o,
+                                  d) < t_target:
+                    visible = False
+            j += 1
+    return visible
+
+
+@kernel
 def spawn(p, n, t, towards):
     """A ray origin just off the surface at p (normal n), on the side of direction towards."""
     offset = C.SPAWN_OFFSET_REL * max(max_abs(p), t)
@@ -121,10 +174,16 @@ def light_pdf(geometry, p, light_index, dist, cos_light):
 
 
 @kernel
-def next_event(geometry, materials, o, n, hit, inside, albedo, dmode, u_choice, u1, u2):
-    """Radiance / throughput from one light sample at the diffuse point o (facing normal n, on
-    surface hit, seen from inside it if inside), MIS-weighted against BSDF sampling with the
-    power heuristic. Returns (radiance, rays)."""
+def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
+    """One light sample for next-event estimation at the diffuse point o (facing normal n):
+    (direction wi, the light's object id, its contribution / throughput if nothing blocks wi,
+    MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
+    carries nothing and no shadow ray is needed).
+
+    The shadow ray is the caller's (trace_path): a helper that passes geometry on to another
+    inlined helper makes Numba increment and decrement the reference count of every array of
+    geometry and materials on each call (~45 atomic operations per bounce, not pruned by LLVM);
+    one that only indexes it touches only the arrays it reads."""
     spheres, sphere_material, lights = geometry[0], geometry[1], geometry[5]
     ns = spheres.shape[0]
     nl = lights.shape[0]
@@ -135,37 +194,31 @@ def next_event(geometry, materials, o, n, hit, inside, albedo, dmode, u_choice, 
     s = lights[k]
     if HAS_TRIANGLE_LIGHTS and s >= ns:
         # A point uniform by area on the triangle, its density converted to solid angle.
+        tris = geometry[6]
         tri = s - ns
-        w = sub(triangle_point(geometry[6], tri, u1, u2), o)
+        w = sub(triangle_point(tris, tri, u1, u2), o)
         dist = math.sqrt(dot(w, w))
         wi = scale(w, 1.0 / dist)
         cos_l = dot(wi, n)
-        cos_light = abs(dot(wi, triangle_normal(geometry[6], tri)))
-        if cos_l <= 0.0 or cos_light <= 0.0:
-            return (0.0, 0.0, 0.0), 0
+        cos_light = abs(dot(wi, triangle_normal(tris, tri)))
+        ok = cos_l > 0.0 and cos_light > 0.0
         p_light = triangle_light_pdf(geometry[10][k], geometry[11][k], dist, cos_light)
         m_light = geometry[7][tri]
     else:
         axis, _, omc = sphere_cone(o, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
-        if omc <= 0.0:
-            return (0.0, 0.0, 0.0), 0
         wi = sample_cone(axis, omc, u1, u2)
         cos_l = dot(wi, n)
-        if cos_l <= 0.0:
-            return (0.0, 0.0, 0.0), 0
+        ok = omc > 0.0 and cos_l > 0.0
         if HAS_TRIANGLE_LIGHTS:
             p_light = cone_pdf(omc) * geometry[10][k]
         else:
             p_light = cone_pdf(omc) / nl
         m_light = sphere_material[s]
-    _, blocker = closest_hit(geometry, o, wi, hit, inside)
-    if blocker != s:
-        return (0.0, 0.0, 0.0), 1
     p_bsdf = diffuse_pdf(cos_l, dmode)
     weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
     emission = materials[2][m_light]
     f = scale(albedo, INV_PI * cos_l * weight)
-    return (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), 1
+    return wi, s, (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), ok
 
 
 @kernel
@@ -259,13 +312,15 @@ def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sampl
             albedo = (a[0], a[1], a[2])
             o = spawn(p, nf, t, nf)
             if HAS_NEE and max_component(albedo) > 0.0:
-                direct, r = next_event(
-                    geometry, materials, o, nf, hit, not entering, albedo, dmode,
+                wi, light, direct, ok = light_sample(
+                    geometry, materials, o, nf, albedo, dmode,
                     sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_CHOICE),
                     sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_U),
                     sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_V))
-                radiance = add(radiance, mul(throughput, direct))
-                rays += r
+                if ok:
+                    rays += 1
+                    if light_visible(geometry, o, wi, hit, not entering, light):
+                        radiance = add(radiance, mul(throughput, direct))
             d, wfactor, pdf, _ = sample_diffuse(
                 nf, sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_U),
                 sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_V), dmode)
