@@ -428,3 +428,15 @@ def closest_hits(geometry, origins, directions, t_out, id_out):
         o = (origins[r, 0], origins[r, 1], origins[r, 2])
         d = (directions[r, 0], directions[r, 1], directions[r, 2])
         t_out[r], id_out[r] = closest_hit(traced, o, d, -1, False)
+
+
+@kernel
+def shadow_rays(geometry, origins, directions, leaving, inward, targets, visible, closest):
+    """For checks: light_visible and closest_hit's id for each row (origin, unit direction, the
+    surface it leaves and whether it enters it, target object id)."""
+    traced = with_stack(geometry)
+    for r in range(origins.shape[0]):
+        o = (origins[r, 0], origins[r, 1], origins[r, 2])
+        d = (directions[r, 0], directions[r, 1], directions[r, 2])
+        visible[r] = light_visible(traced, o, d, leaving[r], inward[r], targets[r])
+        closest[r] = closest_hit(traced, o, d, leaving[r], inward[r])[1]
