@@ -4,7 +4,7 @@
 #   flock /tmp/paintfarm-bench.lock bash bench/vs_mitsuba.sh
 #       (needs: apt-get install libllvm19; makes its own Mitsuba venv at $MITSUBA_VENV)
 # Per scene: Mitsuba at MITSUBA_SPP (../shared/bench/mitsuba_ref.py), paintfarm's default on 2
-# workers at each of PF_SECONDS (`paintfarm convergence --configs default`), relMSE x seconds
+# workers at each of PF_SECONDS (`paintfarm convergence --configs default,adaptive`), relMSE x seconds
 # for each (lower is better; the reference's own variance is subtracted), and the ratio
 # paintfarm / Mitsuba against Mitsuba's best relMSE x s of the run (< 1: paintfarm is better).
 set -euo pipefail
@@ -29,7 +29,7 @@ for scene in $SCENES; do
   for budget in $PF_SECONDS; do
     $PY -m service.cli convergence "$SHARED/scenes/$scene.json" --reference "$REF.exr" \
       --reference-variance "$REF.var.npy" --seconds "$budget" -o "$OUT/pf_${scene}_$budget" \
-      --configs default > /dev/null
+      --configs default,adaptive > /dev/null
   done
 done
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
@@ -54,8 +54,10 @@ for scene in scenes.split():
         print(f"| {scene} | Mitsuba 3 | {spp} | {s:.1f} | {e:.4g} | {s * e:.4g} | |")
     for budget in pf_seconds.split():
         rows = list(csv.DictReader(open(f"{out}/pf_{scene}_{budget}/convergence.csv")))
-        last = rows[-1]
-        s, e = float(last["seconds"]), float(last["relmse"])
-        print(f"| {scene} | paintfarm default, 2 workers, {budget} s budget | {last['spp']} | "
-              f"{s:.1f} | {e:.4g} | {s * e:.4g} | **{s * e / best:.2f}** |")
+        for config in dict.fromkeys(r["configuration"] for r in rows):
+            last = [r for r in rows if r["configuration"] == config][-1]
+            s, e = float(last["seconds"]), float(last["relmse"])
+            name = config.split(":")[0]
+            print(f"| {scene} | paintfarm {name}, 2 workers, {budget} s budget | {last['spp']} | "
+                  f"{s:.1f} | {e:.4g} | {s * e:.4g} | **{s * e / best:.2f}** |")
 PYEOF
