@@ -180,7 +180,7 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
     MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
     carries nothing and no shadow ray is needed).
 
-    The shadow ray is the caller's (trace_path): a helper that passes geometry on to another
+    The shadow ray is the caller's (trace_tile): a helper that passes geometry on to another
     inlined helper makes Numba increment and decrement the reference count of every array of
     geometry and materials on each call (~45 atomic operations per bounce, not pruned by LLVM);
     one that only indexes it touches only the arrays it reads."""
@@ -222,157 +222,37 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
 
 
 @kernel
-def trace_path(fparams, iparams, geometry, materials, d, pix_key, smp_key, sample_index, log):
-    """Radiance along the camera ray direction d; returns (radiance, rays traced).
+def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start, sample_count,
+               sum_a, sum_b, sum_sq, count, records, log, last):
+    """Trace samples [sample_start, sample_start + sample_count) of every pixel of the tile and
+    add them to the running sums (even sample indices to sum_a, odd to sum_b), in sample order.
+    Invalid samples (NaN, Inf, negative) are dropped; the first records.shape[0] are written to
+    records as (x, y, sample). Returns (rays traced, invalid samples).
 
-    log: (n, LOG_FIELDS) array; the first n vertices of the path are written to it (for replay
-    of a single sample); pass an empty one when rendering."""
+    log: (n, LOG_FIELDS) array; the first n vertices of each path are written to it (for replay
+    of a single sample); an empty one when rendering. last[:3]: the radiance of the last sample,
+    valid or not (replay_sample's answer).
+
+    The pixel and sample loops share this body with the path loop on purpose: Numba increments
+    and decrements the reference count of every array an inlined helper receives, on each call.
+    With the path in a helper called per sample (geometry, materials and their unpacked arrays)
+    that was ~70 atomic operations per sample that LLVM's pruning did not remove; here they
+    happen once per tile."""
     spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
     tris, tri_material, tri_light = geometry[6], geometry[7], geometry[8]
     nt = tris.shape[0]
     kind, albedos, emissions, iors, fresnels, emissive = materials
+    width = iparams[codes.I_WIDTH]
+    height = iparams[codes.I_HEIGHT]
     sampler = iparams[codes.I_SAMPLER]
+    seed_hash = np.uint64(iparams[codes.I_SEED_KEY])
     dmode = iparams[codes.I_DIFFUSE]
     rr_mode = iparams[codes.I_RR_MODE]
     rr_start = iparams[codes.I_RR_START]
     rr_stop = fparams[codes.P_RR_STOP]
     ns = spheres.shape[0]
-
-    o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1], fparams[codes.P_CAM_POS + 2])
-    throughput = (1.0, 1.0, 1.0)
-    radiance = (0.0, 0.0, 0.0)
-    leaving = -1
-    inward = False
-    bsdf_pdf = 0.0  # density of the diffuse sample that made this ray; 0 after camera/specular
-    # The n^2 radiance scaling of refraction, undone for roulette decisions: inside glass the
-    # throughput drops by 1/n^2 only to come back on the way out (pbrt-v4's etaScale).
-    eta_scale = 1.0
-    rays = 0
-    for depth in range(iparams[codes.I_MAX_DEPTH]):
-        dim = C.DIM_FIRST_BOUNCE + depth * C.DIMS_PER_BOUNCE
-
-        # Possibly terminate the path with Russian roulette.
-        if depth >= rr_start:
-            u = sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_ROULETTE)
-            if rr_mode == codes.ROULETTE_FIXED:
-                if u < rr_stop:
-                    break
-                throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
-            else:
-                q = min(1.0, max_component(throughput) * eta_scale)
-                if u >= q:
-                    break
-                throughput = scale(throughput, 1.0 / q)
-
-        # Find the closest surface; a ray that leaves the scene carries nothing.
-        rays += 1
-        t, hit = closest_hit(geometry, o, d, leaving, inward)
-        if hit < 0:
-            break
-        p = madd(o, d, t)
-        if HAS_SPHERES and hit < ns:
-            m = sphere_material[hit]
-            # Normalise rather than divide by the radius (the lecture's shortcut): p is off the
-            # surface by rounding, a non-unit normal makes a non-unit reflected direction, and
-            # along a long chain of reflections inside glass that error compounds exponentially.
-            n = normalize(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])))
-        elif HAS_TRIANGLES and hit < ns + nt:
-            m = tri_material[hit - ns]
-            n = triangle_normal(tris, hit - ns)
-        else:
-            m = plane_material[hit - ns - nt]
-            n = (planes[hit - ns - nt, 0], planes[hit - ns - nt, 1], planes[hit - ns - nt, 2])
-
-        # Add emitted radiance, weighted against the light sample that could have found it.
-        if HAS_EMISSION and emissive[m]:
-            w = 1.0
-            if HAS_NEE and bsdf_pdf > 0.0:
-                li = -1
-                if hit < ns:
-                    li = sphere_light[hit]
-                elif HAS_TRIANGLE_LIGHTS and hit < ns + nt:
-                    li = tri_light[hit - ns]
-                if li >= 0:
-                    p_light = light_pdf(geometry, o, li, t, abs(dot(d, n)))
-                    w = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
-            e = emissions[m]
-            radiance = madd(radiance, mul(throughput, (e[0], e[1], e[2])), w)
-        if depth < log.shape[0]:
-            row = (float(depth), float(hit), t, p[0], p[1], p[2], float(kind[m]),
-                   throughput[0], throughput[1], throughput[2], radiance[0], radiance[1], radiance[2])
-            for k in range(LOG_FIELDS):
-                log[depth, k] = row[k]
-
-        # Scatter. nf is the normal on the side the ray arrived from.
-        entering = dot(d, n) < 0.0
-        nf = n if entering else scale(n, -1.0)
-        mk = kind[m]
-        if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
-            a = albedos[m]
-            albedo = (a[0], a[1], a[2])
-            o = spawn(p, nf, t, nf)
-            if HAS_NEE and max_component(albedo) > 0.0:
-                wi, light, direct, ok = light_sample(
-                    geometry, materials, o, nf, albedo, dmode,
-                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_CHOICE),
-                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_U),
-                    sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_LIGHT_V))
-                if ok:
-                    rays += 1
-                    if light_visible(geometry, o, wi, hit, not entering, light):
-                        radiance = add(radiance, mul(throughput, direct))
-            d, wfactor, pdf, _ = sample_diffuse(
-                nf, sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_U),
-                sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_V), dmode)
-            throughput = mul(throughput, scale(albedo, wfactor))
-            bsdf_pdf = pdf if HAS_NEE else 0.0
-        elif HAS_MIRROR and mk == codes.MAT_MIRROR:
-            a = albedos[m]
-            d = reflect(d, nf)
-            throughput = mul(throughput, (a[0], a[1], a[2]))
-            o = spawn(p, n, t, d)
-            bsdf_pdf = 0.0
-        elif HAS_GLASS:
-            ior = iors[m]
-            eta = 1.0 / ior if entering else ior  # n_incident / n_transmitted
-            cos_i = -dot(d, nf)
-            if fresnels[m] == codes.FRESNEL_SCHLICK:
-                fr, cos_t = fresnel_schlick(cos_i, eta)
-            else:
-                fr, cos_t = fresnel_exact(cos_i, eta)
-            if sample_dim(sampler, pix_key, smp_key, sample_index, dim + C.DIM_BSDF_CHOICE) < fr:
-                d = reflect(d, nf)
-            else:
-                d = normalize(refract(d, nf, eta, cos_i, cos_t))
-                # Radiance is n^2-scaled across the interface (pbrt's non-symmetric scattering).
-                throughput = scale(throughput, eta * eta)
-                eta_scale /= eta * eta
-            o = spawn(p, n, t, d)
-            bsdf_pdf = 0.0
-
-        # End paths that can carry nothing more: exact, every later term would be 0.
-        if max_component(throughput) <= 0.0:
-            break
-        leaving = hit
-        inward = dot(d, n) < 0.0
-    return radiance, rays
-
-
-@kernel
-def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start,
-                       sample_count, sum_a, sum_b, sum_sq, count, records):
-    """Add samples [sample_start, sample_start + sample_count) of every pixel of the tile to the
-    running sums (even sample indices to sum_a, odd to sum_b), in sample order. Invalid samples
-    (NaN, Inf, negative) are dropped; the first records.shape[0] are written to records as
-    (x, y, sample). Returns (rays traced, invalid samples)."""
-    width = iparams[codes.I_WIDTH]
-    height = iparams[codes.I_HEIGHT]
-    sampler = iparams[codes.I_SAMPLER]
-    seed_hash = np.uint64(iparams[codes.I_SEED_KEY])
     rays = 0
     invalid = 0
-    no_log = np.empty((0, LOG_FIELDS))
-    traced = with_stack(geometry)
     for j in range(h):
         py = y0 + j
         for i in range(w):
@@ -383,9 +263,136 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
                 ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
                 uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
                 d = camera_direction(fparams, width, height, px + ux, py + uy)
-                value, r = trace_path(fparams, iparams, traced, materials, d, pix_key, smp_key, s,
-                                      no_log)
-                rays += r
+
+                o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1],
+                     fparams[codes.P_CAM_POS + 2])
+                throughput = (1.0, 1.0, 1.0)
+                radiance = (0.0, 0.0, 0.0)
+                leaving = -1
+                inward = False
+                # Density of the diffuse sample that made this ray; 0 after camera/specular.
+                bsdf_pdf = 0.0
+                # The n^2 radiance scaling of refraction, undone for roulette decisions: inside
+                # glass the throughput drops by 1/n^2 only to come back on the way out (pbrt-v4's
+                # etaScale).
+                eta_scale = 1.0
+                for depth in range(iparams[codes.I_MAX_DEPTH]):
+                    dim = C.DIM_FIRST_BOUNCE + depth * C.DIMS_PER_BOUNCE
+
+                    # Possibly terminate the path with Russian roulette.
+                    if depth >= rr_start:
+                        u = sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_ROULETTE)
+                        if rr_mode == codes.ROULETTE_FIXED:
+                            if u < rr_stop:
+                                break
+                            throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
+                        else:
+                            q = min(1.0, max_component(throughput) * eta_scale)
+                            if u >= q:
+                                break
+                            throughput = scale(throughput, 1.0 / q)
+
+                    # Find the closest surface; a ray that leaves the scene carries nothing.
+                    rays += 1
+                    t, hit = closest_hit(geometry, o, d, leaving, inward)
+                    if hit < 0:
+                        break
+                    p = madd(o, d, t)
+                    if HAS_SPHERES and hit < ns:
+                        m = sphere_material[hit]
+                        # Normalise rather than divide by the radius (the lecture's shortcut): p
+                        # is off the surface by rounding, a non-unit normal makes a non-unit
+                        # reflected direction, and along a long chain of reflections inside glass
+                        # that error compounds exponentially.
+                        n = normalize(sub(p, (spheres[hit, 0], spheres[hit, 1], spheres[hit, 2])))
+                    elif HAS_TRIANGLES and hit < ns + nt:
+                        m = tri_material[hit - ns]
+                        n = triangle_normal(tris, hit - ns)
+                    else:
+                        m = plane_material[hit - ns - nt]
+                        pl = hit - ns - nt
+                        n = (planes[pl, 0], planes[pl, 1], planes[pl, 2])
+
+                    # Add emitted radiance, weighted against the light sample that could have
+                    # found it.
+                    if HAS_EMISSION and emissive[m]:
+                        w_mis = 1.0
+                        if HAS_NEE and bsdf_pdf > 0.0:
+                            li = -1
+                            if hit < ns:
+                                li = sphere_light[hit]
+                            elif HAS_TRIANGLE_LIGHTS and hit < ns + nt:
+                                li = tri_light[hit - ns]
+                            if li >= 0:
+                                p_light = light_pdf(geometry, o, li, t, abs(dot(d, n)))
+                                w_mis = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf
+                                                               + p_light * p_light)
+                        e = emissions[m]
+                        radiance = madd(radiance, mul(throughput, (e[0], e[1], e[2])), w_mis)
+                    if depth < log.shape[0]:
+                        row = (float(depth), float(hit), t, p[0], p[1], p[2], float(kind[m]),
+                               throughput[0], throughput[1], throughput[2], radiance[0],
+                               radiance[1], radiance[2])
+                        for k in range(LOG_FIELDS):
+                            log[depth, k] = row[k]
+
+                    # Scatter. nf is the normal on the side the ray arrived from.
+                    entering = dot(d, n) < 0.0
+                    nf = n if entering else scale(n, -1.0)
+                    mk = kind[m]
+                    if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+                        a = albedos[m]
+                        albedo = (a[0], a[1], a[2])
+                        o = spawn(p, nf, t, nf)
+                        if HAS_NEE and max_component(albedo) > 0.0:
+                            wi, light, direct, lit = light_sample(
+                                geometry, materials, o, nf, albedo, dmode,
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V))
+                            if lit:
+                                rays += 1
+                                if light_visible(geometry, o, wi, hit, not entering, light):
+                                    radiance = add(radiance, mul(throughput, direct))
+                        d, wfactor, pdf, _ = sample_diffuse(
+                            nf, sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U),
+                            sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_V), dmode)
+                        throughput = mul(throughput, scale(albedo, wfactor))
+                        bsdf_pdf = pdf if HAS_NEE else 0.0
+                    elif HAS_MIRROR and mk == codes.MAT_MIRROR:
+                        a = albedos[m]
+                        d = reflect(d, nf)
+                        throughput = mul(throughput, (a[0], a[1], a[2]))
+                        o = spawn(p, n, t, d)
+                        bsdf_pdf = 0.0
+                    elif HAS_GLASS:
+                        ior = iors[m]
+                        eta = 1.0 / ior if entering else ior  # n_incident / n_transmitted
+                        cos_i = -dot(d, nf)
+                        if fresnels[m] == codes.FRESNEL_SCHLICK:
+                            fr, cos_t = fresnel_schlick(cos_i, eta)
+                        else:
+                            fr, cos_t = fresnel_exact(cos_i, eta)
+                        if sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_CHOICE) < fr:
+                            d = reflect(d, nf)
+                        else:
+                            d = normalize(refract(d, nf, eta, cos_i, cos_t))
+                            # Radiance is n^2-scaled across the interface (pbrt's non-symmetric
+                            # scattering).
+                            throughput = scale(throughput, eta * eta)
+                            eta_scale /= eta * eta
+                        o = spawn(p, n, t, d)
+                        bsdf_pdf = 0.0
+
+                    # End paths that can carry nothing more: exact, every later term would be 0.
+                    if max_component(throughput) <= 0.0:
+                        break
+                    leaving = hit
+                    inward = dot(d, n) < 0.0
+
+                value = radiance
+                for c in range(3):
+                    last[c] = value[c]
                 # Drop and record invalid samples: nothing non-finite or negative reaches the film.
                 ok = True
                 for c in range(3):
@@ -407,17 +414,24 @@ def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, samp
 
 
 @kernel
+def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start,
+                       sample_count, sum_a, sum_b, sum_sq, count, records):
+    """trace_tile without a path log. Returns (rays traced, invalid samples)."""
+    return trace_tile(fparams, iparams, with_stack(geometry), materials, x0, y0, w, h,
+                      sample_start, sample_count, sum_a, sum_b, sum_sq, count, records,
+                      np.empty((0, LOG_FIELDS)), np.empty(3))
+
+
+@kernel
 def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
-    """Sample s of pixel (px, py) exactly as render_tile_kernel computes it, with its path
-    written to log. Returns (radiance, rays)."""
-    width = iparams[codes.I_WIDTH]
-    pix_key = pixel_key(np.uint64(iparams[codes.I_SEED_KEY]), py * width + px)
-    smp_key = sample_key(pix_key, s)
-    sampler = iparams[codes.I_SAMPLER]
-    ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
-    uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
-    d = camera_direction(fparams, width, iparams[codes.I_HEIGHT], px + ux, py + uy)
-    return trace_path(fparams, iparams, with_stack(geometry), materials, d, pix_key, smp_key, s, log)
+    """Sample s of pixel (px, py) exactly as render_tile_kernel computes it (the same trace_tile,
+    on a 1x1 tile and one sample), with its path written to log. Returns (radiance, rays)."""
+    sums = np.zeros((3, 1, 1, 3))  # sum_a, sum_b, sum_sq of the 1x1 tile, not read
+    last = np.empty(3)
+    rays, _ = trace_tile(fparams, iparams, with_stack(geometry), materials, px, py, 1, 1, s, 1,
+                         sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
+                         np.empty((1, 3), dtype=np.int64), log, last)
+    return (last[0], last[1], last[2]), rays
 
 
 @kernel
