@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from tests.helpers import render
-from tracer import compile_scene, load_scene, parse_scene
+from tracer import compile_scene, load_scene, parse_scene, render_tile, replay
+from tracer.tiles import TileState
 from workers import LocalPool
 from workers.farm import render_image
 
@@ -48,3 +49,18 @@ def test_worker_count_does_not_change_a_bit():
             _same(reference, render_image(compiled, pool, tile))
         finally:
             pool.shutdown()
+
+
+def test_replay_gives_the_tile_kernels_sample():
+    """replay_sample traces the same path as render_tile_kernel: each sample's radiance and
+    rays, bit for bit, over pixels and samples of both halves (even to sum_a, odd to sum_b)."""
+    sc = compile_scene(_room("sobol", w=12, h=9))
+    for x, y in [(0, 0), (5, 4), (11, 8)]:
+        for s in range(3):
+            tile = render_tile(sc, x, y, 1, 1, s, 1, start=TileState.empty(1, 1))  # zeros
+            rep = replay(sc, x, y, s)
+            half = tile.state.sum_a if s % 2 == 0 else tile.state.sum_b
+            assert tile.state.count[0, 0] == 1  # a valid sample (the room has no invalid ones)
+            assert tuple(half[0, 0]) == rep.radiance
+            assert tile.rays == rep.rays
+            assert len(rep.vertices) >= 1
