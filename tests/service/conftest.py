@@ -16,10 +16,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def free_port(*taken: int) -> int:
+    """A port free now and not among taken (the OS may hand a just-closed port out again: a
+    cluster's scheduler once got the service's port, and the health check spoke HTTP to it)."""
+    while True:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if port not in taken:
+            return port
 
 
 class Server:
@@ -41,7 +46,7 @@ class Server:
     def start(self, timeout: float = 90.0) -> "Server":
         if self.cluster:
             cmd = ["bash", str(self.root / "deploy" / "local-cluster.sh"), "--scheduler-port",
-                   str(free_port()), "--service-port", str(self.port), "--data-dir",
+                   str(free_port(self.port)), "--service-port", str(self.port), "--data-dir",
                    str(self.data_dir), "--workers", str(self.workers)]
             self.env["PYTHON"] = sys.executable
         else:
