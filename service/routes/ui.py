@@ -1,12 +1,17 @@
-"""The web pages under /ui/: static HTML, CSS and JS modules (service/web/) that use only the
-public JSON API. Each page is one HTML file; the id in its path is read by the page's script."""
+"""The web pages under /ui/: HTML, CSS and JS modules that use only the public JSON API.
+
+Each page is the content of its <main> (service/pages/NAME.html) inside one layout
+(service/pages/layout.html: the head, the top bar and its nav), so the five pages share one
+header instead of five copies. The id in a page's path is read by the page's script; CSS and JS
+are served as they are from service/web/."""
 from __future__ import annotations
 
+from functools import lru_cache
 from importlib.resources import files
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse, PlainTextResponse, RedirectResponse
+from fastapi.responses import HTMLResponse, PlainTextResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from tracer import builtin_scenes
@@ -14,14 +19,34 @@ from tracer import builtin_scenes
 from ..errors import ApiError
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+PAGES_DIR = Path(__file__).resolve().parent.parent / "pages"
+#: Page file -> (title, its script module in WEB_DIR, the nav link marked as the current page).
+PAGES = {
+    "index.html": ("Jobs", "list.js", "/ui/"),
+    "submit.html": ("Submit", "submit.js", "/ui/submit"),
+    "job.html": ("Job", "job.js", None),
+    "batches.html": ("Batches", "batches.js", "/ui/batches"),
+    "batch.html": ("Batch", "batch.js", "/ui/batches"),
+}
 #: Pages and assets change with the service, not with the job: let the browser revalidate.
 NO_CACHE = {"Cache-Control": "no-cache"}
 
 router = APIRouter(include_in_schema=False)
 
 
-def _page(name: str) -> FileResponse:
-    return FileResponse(WEB_DIR / name, media_type="text/html", headers=NO_CACHE)
+@lru_cache(maxsize=None)
+def page_html(name: str) -> str:
+    """The page's whole HTML: its content in the layout (composed once per process)."""
+    title, script, current = PAGES[name]
+    html = (PAGES_DIR / "layout.html").read_text(encoding="utf-8")
+    if current:
+        html = html.replace(f'<a href="{current}">', f'<a href="{current}" aria-current="page">', 1)
+    main = (PAGES_DIR / name).read_text(encoding="utf-8")
+    return html.replace("{{title}}", title).replace("{{script}}", script).replace("{{main}}", main)
+
+
+def _page(name: str) -> HTMLResponse:
+    return HTMLResponse(page_html(name), headers=NO_CACHE)
 
 
 @router.get("/")
