@@ -90,6 +90,8 @@ function show(view) {
   stat(dl, "samples / s", fmtRate(view.samples_per_s));
   stat(dl, "rays / s", fmtRate(view.rays_per_s));
   stat(dl, "spp", `${p.spp_done} of ${p.spp_target}`);
+  // Adaptive jobs spend a pass's samples where the error is: say so, with the mean actually taken.
+  stat(dl, "sampling", view.adaptive ? `adaptive (mean ${fmtNumber(p.spp_mean)} spp taken)` : "uniform");
   stat(dl, "render time", fmtSeconds(view.elapsed_s));
   if (!FINISHED.has(view.status)) stat(dl, "ETA", fmtSeconds(view.eta_s));
   const last = view.convergence.length ? view.convergence[view.convergence.length - 1] : null;

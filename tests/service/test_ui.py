@@ -87,6 +87,7 @@ def test_submit_watch_it_converge_and_finish(server, page):
 
     expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
     expect(page.locator("#stats")).to_contain_text("spp (reached the requested samples per pixel)")
+    expect(page.locator("#stats")).to_contain_text("uniform")  # a plain spp job is not adaptive
     expect(page.locator("#cancel")).to_be_hidden()
 
     # The bar moved: values strictly between 0 and 1 on the way, never backwards, 1 at the end.
