@@ -60,7 +60,7 @@ def cmd_render(args) -> None:
         print(f"warning: {w}", file=sys.stderr)
     pool = LocalPool(_workers(args.workers))
     schedule = pass_schedule(compiled.spp)
-    independent = scene.render.sampler == "random"
+    independent = scene.render.independent_samples
     curve = []
 
     def record(film, seconds) -> bool:

@@ -68,7 +68,7 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
             compiled = compile_scene(scene)
             warm_up(compiled)
             warm_pool(pool, compiled)
-            independent = scene.render.sampler == "random"
+            independent = scene.render.independent_samples
             curve = Curve(name)
 
             def on_pass(film, elapsed, curve=curve, independent=independent) -> bool:

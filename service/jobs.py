@@ -389,7 +389,7 @@ class JobManager:
             job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
             priority=rec.priority, fairness=self._next_fairness, job_id=job.id,
             share=rec.owner or "", adaptive=rec.samples_adaptively,
-            independent_samples=job.scene.render.sampler == "random")
+            independent_samples=job.scene.render.independent_samples)
         if canceled:
             if not self._stopping.is_set():
                 self._finish(job, JobStatus.canceled, StopReason.canceled)
@@ -399,7 +399,7 @@ class JobManager:
     def _land_pass(self, job: Job, results, n: int, seconds: float) -> None:
         """Put one whole pass into the film, persist film and record, add a convergence point."""
         rec = job.record
-        independent = job.scene.render.sampler == "random"
+        independent = job.scene.render.independent_samples
         with job.lock:
             film = job.film
             core_seconds = 0.0

@@ -306,6 +306,13 @@ class Render(_Strict):
     max_depth: int = Field(C.DEFAULT_MAX_DEPTH, ge=1)
     integrator: Integrator = Integrator.nee
 
+    @property
+    def independent_samples(self) -> bool:
+        """Are a pixel's samples independent (pseudo-random)? Then the film estimates its error
+        from the second moment; the QMC samplers' samples are correlated within a pixel, so it
+        uses the two independently randomised halves instead (tracer.film.Film.variance_of_mean)."""
+        return self.sampler == Sampler.random
+
 
 class Scene(_Strict):
     name: str = "scene"
