@@ -64,8 +64,7 @@ def cmd_render(args) -> None:
     curve = []
 
     def record(film, seconds) -> bool:
-        curve.append((seconds, film.spp_done, film.estimated_relmse(independent),
-                      film.estimated_rmse(independent)))
+        curve.append((seconds, film.spp_done, *film.estimated_errors(independent)))
         return False
 
     try:

@@ -417,12 +417,11 @@ class JobManager:
             rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
             rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
             rec.image_at = _now()
-            rel = film.estimated_relmse(independent)
+            rel, rmse = film.estimated_errors(independent)
             finite = math.isfinite(rel)
             rec.convergence.append(ConvergencePoint(
                 elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
-                relmse=rel if finite else None,
-                rmse=film.estimated_rmse(independent) if finite else None))
+                relmse=rel if finite else None, rmse=rmse if finite else None))
         remaining = self._schedule(rec.spp_target)[rec.passes_done:]
         rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
         self._changed(job, persist=True)

@@ -104,14 +104,16 @@ class Film:
         b = s.sum_b / np.maximum(nb, 1)
         return np.where(nb > 0, (a - b) ** 2 / 4.0, np.inf)
 
-    def estimated_relmse(self, independent_samples: bool = True) -> float:
-        """relMSE of the current image estimated from its own variance (see constants)."""
+    def estimated_errors(self, independent_samples: bool = True) -> tuple[float, float]:
+        """(relMSE, RMSE) of the current image estimated from its own variance (see constants),
+        both from one variance computation: the service estimates them after every pass."""
         stand_in = robust_mean(self.image())
         var = self.variance_of_mean(independent_samples)
-        return float(np.mean(var / (stand_in * stand_in + C.RELMSE_EPSILON)))
+        relmse = float(np.mean(var / (stand_in * stand_in + C.RELMSE_EPSILON)))
+        return relmse, float(np.sqrt(np.mean(var)))
 
-    def estimated_rmse(self, independent_samples: bool = True) -> float:
-        return float(np.sqrt(np.mean(self.variance_of_mean(independent_samples))))
+    def estimated_relmse(self, independent_samples: bool = True) -> float:
+        return self.estimated_errors(independent_samples)[0]
 
     # --- persistence -------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
