@@ -20,7 +20,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from service.convergence import run  # noqa: E402
+from service.jobs.convergence import run  # noqa: E402
 from tracer import compile_scene, load_scene, warm_up  # noqa: E402
 
 SHARED = Path(os.environ.get("SHARED", ROOT.parent / "shared"))  # as bench/vs_mitsuba.sh

@@ -22,11 +22,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from service.batches import BatchManager, BatchOptions, prepare  # noqa: E402
+from service.course.batches import BatchManager, BatchOptions, prepare  # noqa: E402
 from service.config import Settings  # noqa: E402
-from service.jobs import JobManager  # noqa: E402
-from service.store import Store  # noqa: E402
-from service.submissions import read_submissions  # noqa: E402
+from service.jobs.manager import JobManager  # noqa: E402
+from service.jobs.store import Store  # noqa: E402
+from service.course.submissions import read_submissions  # noqa: E402
 from tracer import compile_scene, warm_up  # noqa: E402
 from workers import LocalPool  # noqa: E402
 from workers.farm import render_image, warm_pool  # noqa: E402

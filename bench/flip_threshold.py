@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from service.grading import grade, load_reference
+from service.course.grading import grade, load_reference
 from tracer import read_image
 
 

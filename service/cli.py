@@ -133,8 +133,8 @@ def cmd_bench(args) -> None:
 def cmd_serve(args) -> None:
     import uvicorn
 
-    from .app import create_app
-    from .config import Settings
+    from service.api.app import create_app
+    from service.config import Settings
 
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers,
                                  data_dir=args.data_dir, scheduler=args.scheduler)
@@ -184,16 +184,16 @@ def cmd_submit(args) -> None:
 
 
 def _token_store(args):
-    from .auth import TokenStore
-    from .config import Settings
+    from service.auth.tokens import TokenStore
+    from service.config import Settings
     return TokenStore(args.data_dir or Settings.from_env().data_dir)
 
 
 def cmd_token(args) -> None:
-    from .auth import Role
+    from service.auth.tokens import Role
     store = _token_store(args)
     if args.action == "add":
-        from .quotas import LIMIT_NAMES
+        from service.auth.quotas import LIMIT_NAMES
         limits = {k: getattr(args, k) for k in LIMIT_NAMES if getattr(args, k, None) is not None}
         try:
             token = store.add(args.name, Role(args.role), limits)
@@ -212,8 +212,8 @@ def cmd_token(args) -> None:
 
 
 def cmd_convergence(args) -> None:
-    from .convergence import run, table, write_outputs
-    from .convergence import CONFIGS
+    from service.jobs.convergence import run, table, write_outputs
+    from service.jobs.convergence import CONFIGS
     configs = [c for c in CONFIGS if args.configs == "all" or c[0].split(" ")[0].rstrip(":") in
                args.configs.split(",")]
     curves = run(args.scene, args.reference, args.reference_variance, args.workers or 2,
@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--log-level", default="info")
     sv.set_defaults(func=cmd_serve)
 
-    from .batch_cli import add_parser as add_batch_parser
+    from service.course.batch_cli import add_parser as add_batch_parser
     add_batch_parser(sub, _size)
 
     tk = sub.add_parser("token", help="API tokens: add, list, revoke (auth is on once one exists)")

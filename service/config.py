@@ -71,7 +71,7 @@ class Settings(BaseModel):
     #: Denoised previews kept (one per job, film version and exposure; GET /jobs/{id}/denoised.png).
     denoise_cache_images: int = Field(64, ge=1)
 
-    # Batches (service/submissions.py, service/batches.py): caps on what one upload may hold.
+    # Batches (service/course/submissions.py, service/course/batches.py): caps on what one upload may hold.
     #: Upload size of POST /batches (a zip of submissions); other bodies keep max_body_bytes.
     batch_max_upload_bytes: int = 256 << 20
     #: Submissions in one batch.

@@ -1,6 +1,6 @@
 """Error responses: every 4xx names the field and the rule, and the service never 5xxs on input.
 
-Shape (service.schemas.ErrorBody, the schema of every 4xx in the OpenAPI document):
+Shape (service.api.schemas.ErrorBody, the schema of every 4xx in the OpenAPI document):
     {"detail": [{"field": "scene.objects[0].radius", "rule": "must be > 0"}, ...],
      "errors": ["scene.objects[0].radius: must be > 0", ...]}
 
@@ -14,11 +14,22 @@ import re
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from tracer import error_path as scene_path
 
-from .schemas import ErrorBody
+
+class FieldError(BaseModel):
+    field: str = Field(description="where: body, scene.objects[3].radius, query.limit, ...")
+    rule: str = Field(description="what was broken, e.g. must be > 0")
+
+
+class ErrorBody(BaseModel):
+    """Every 4xx answer of the service."""
+    detail: list[FieldError]
+    errors: list[str] = Field(description="the same as \"field: rule\" lines")
+
 
 #: What each error status means here, for the OpenAPI document.
 DESCRIPTIONS = {

@@ -27,3 +27,41 @@ def test_kernels_are_private_to_tracer():
         for path in (ROOT / package).rglob("*.py"):
             for name in _imports(path):
                 assert not name.startswith("tracer.kernels"), f"{path} imports {name}"
+
+
+#: Inside service, each concern is a package; imports run api -> course, auth -> jobs (and all
+#: may use service.config and service.errors, which import no other part of service).
+SERVICE_FORBIDDEN = {
+    "jobs": {"api", "course", "auth", "cli"},
+    "course": {"api", "auth", "cli"},
+    "auth": {"api", "course", "cli"},
+    "api": {"cli"},
+}
+SERVICE_FOUNDATION = {"config", "errors"}
+
+
+def _service_part(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[1] if parts[0] == "service" and len(parts) > 1 else None
+
+
+def test_service_packages_import_one_way():
+    service = ROOT / "service"
+    for package, banned in SERVICE_FORBIDDEN.items():
+        for path in (service / package).rglob("*.py"):
+            for name in _imports(path):
+                part = _service_part(name)
+                assert part not in banned, f"{path} imports {name}"
+    for module in SERVICE_FOUNDATION:
+        for name in _imports(service / f"{module}.py"):
+            part = _service_part(name)
+            assert part is None or part in SERVICE_FOUNDATION, f"service/{module}.py imports {name}"
+
+
+def test_service_code_lives_in_its_packages():
+    """Top-level service modules are only the CLI and the shared foundation."""
+    top = {p.stem for p in (ROOT / "service").glob("*.py")}
+    assert top == {"__init__", "cli"} | SERVICE_FOUNDATION
+    for package in SERVICE_FORBIDDEN:
+        doc = ast.get_docstring(ast.parse((ROOT / "service" / package / "__init__.py").read_text()))
+        assert doc and "May import" in doc, f"service/{package} says what it may import"

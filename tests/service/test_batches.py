@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service.report import read_csv
+from service.course.report import read_csv
 from tests.service.conftest import ROOT, room
 from tests.service.test_submissions import COURSE, GOOD, make_zip
 from tracer import read_image
@@ -306,10 +306,10 @@ def test_the_watcher_never_takes_a_job_being_created_for_a_deleted_one(tmp_path)
     """A batch is registered before its jobs exist (its record names them first, for restarts):
     the watcher must wait for them, not fail their rows as 'deleted'. Creation is slowed here
     to many watcher intervals."""
-    from service.batches import WATCH_INTERVAL_S, BatchManager, BatchOptions
+    from service.course.batches import WATCH_INTERVAL_S, BatchManager, BatchOptions
     from service.config import Settings
-    from service.jobs import JobManager
-    from service.store import Store
+    from service.jobs.manager import JobManager
+    from service.jobs.store import Store
     settings = Settings(data_dir=tmp_path, workers=1, prewarm=False, max_running_jobs=0)
     store = Store(tmp_path)
     jobs = JobManager(settings, None, store)  # nothing runs: max_running_jobs=0

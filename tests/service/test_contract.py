@@ -5,14 +5,14 @@ import jsonschema
 import pytest
 
 from service.config import Settings
-from service.scene_schema import SHIPPED_FILE, render_file
+from service.api.scene_schema import SHIPPED_FILE, render_file
 from tests.service.conftest import room, wait_job
 from tracer import builtin_scenes, load_scene
 
 
 def test_shipped_scene_schema_is_up_to_date():
     assert SHIPPED_FILE.read_text() == render_file(), (
-        "docs/scene.schema.json is stale: python -m service.scene_schema > docs/scene.schema.json")
+        "docs/scene.schema.json is stale: python -m service.api.scene_schema > docs/scene.schema.json")
 
 
 def test_every_scene_field_is_described():
@@ -136,7 +136,7 @@ def test_oversized_bodies_get_413_however_they_are_sent(server):
 def test_warns_when_listening_beyond_loopback_without_tokens(tmp_path, caplog):
     from fastapi.testclient import TestClient
 
-    from service.app import create_app
+    from service.api.app import create_app
     settings = Settings(host="0.0.0.0", workers=1, prewarm=False, data_dir=tmp_path)
     with caplog.at_level("WARNING", logger="paintfarm"):
         with TestClient(create_app(settings)):  # runs the start-up; binds no port

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from service.config import PSNR_IDENTICAL_DB
-from service.grading import ReferenceImageError, check_reference, grade, load_reference, psnr
+from service.course.grading import ReferenceImageError, check_reference, grade, load_reference, psnr
 from tracer import relmse, to_display, write_image
 
 W, H = 64, 48

@@ -9,14 +9,14 @@ import pydantic
 import pytest
 from PIL import Image, ImageFont
 
-from service import contact_sheet as sheet_module
+from service.course import contact_sheet as sheet_module
 from service.config import SHEET_LABEL_PX, THUMB_PX
-from service.contact_sheet import BACKGROUND, PLACEHOLDER, cell_origin, drawable_text, layout
-from service.grading import grade
-from service.jobs import JobStatus
-from service.report import (CSV_COLUMNS, SubmissionRow, apply_grade, read_csv, results_json,
+from service.course.contact_sheet import BACKGROUND, PLACEHOLDER, cell_origin, drawable_text, layout
+from service.course.grading import grade
+from service.jobs.manager import JobStatus
+from service.course.report import (CSV_COLUMNS, SubmissionRow, apply_grade, read_csv, results_json,
                             score, student_dirname, write_csv, write_report, write_submission)
-from service.report_html import report_html
+from service.course.report_html import report_html
 from tracer import read_image, to_display
 
 HOSTILE = ["=cmd|' /C calc'!A0", "<script>alert(1)</script>", "..", ".", "ali\"ce' onload=x",

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from service.batches import BatchOptions, prepare, submission_seed
+from service.course.batches import BatchOptions, prepare, submission_seed
 from service.config import Settings
-from service.submissions import BatchInputError, read_submissions
+from service.course.submissions import BatchInputError, read_submissions
 from tests.service.conftest import ROOT, room
 
 COURSE = ROOT / "examples" / "course"

@@ -11,11 +11,11 @@ import math
 import threading
 import time
 
-from .auth import Caller
-from .config import Settings
-from .errors import ApiError
-from .jobs import eta_seconds
-from .records import ACTIVE
+from service.auth.tokens import Caller
+from service.config import Settings
+from service.errors import ApiError
+from service.jobs.manager import eta_seconds
+from service.jobs.records import ACTIVE
 
 DAY_S = 24 * 3600.0
 #: Held from a new job's quota check to its creation, so two requests cannot both take the

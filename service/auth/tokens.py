@@ -31,7 +31,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from fastapi.security import APIKeyCookie, APIKeyQuery, HTTPBearer
 
-from .errors import ApiError
+from service.errors import ApiError
 
 TOKEN_FILE = "tokens.json"
 TOKEN_PREFIX = "pf_"
@@ -50,7 +50,7 @@ class Caller:
     """Who makes a request. name None: the anonymous staff user of a service without tokens."""
     name: str | None
     role: Role
-    #: The token's own quota overrides (setting name -> value), see service.quotas.
+    #: The token's own quota overrides (setting name -> value), see service.auth.quotas.
     limits: dict = field(default_factory=dict, hash=False, compare=False)
 
     @property

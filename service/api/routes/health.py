@@ -3,11 +3,11 @@ import json
 
 from fastapi import APIRouter, Request
 
-from ..deps import Manager
-from ..jobs import JobStatus
-from ..media import SchemaJSONResponse
-from ..scene_schema import scene_json_schema
-from ..schemas import Health
+from service.api.deps import Manager
+from service.jobs.manager import JobStatus
+from service.api.media import SchemaJSONResponse
+from service.api.scene_schema import scene_json_schema
+from service.api.schemas import Health
 
 router = APIRouter(tags=["health"])
 

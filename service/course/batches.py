@@ -28,14 +28,16 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from tracer import SceneError, compile_scene, parse_scene
 
-from . import grading, report
-from .config import Settings
-from .jobs import FINISHED, JobConflict, JobManager, JobNotFound, JobStatus
-from .limits import scene_errors, scene_limits
-from .report import SubmissionRow
-from .store import Store
-from .submissions import BatchInputError, Submission, read_submissions
-from .views import job_view
+from service.course import grading
+
+from service.course import report
+from service.config import Settings
+from service.jobs.manager import FINISHED, JobConflict, JobManager, JobNotFound, JobStatus
+from service.jobs.limits import scene_errors, scene_limits
+from service.course.report import SubmissionRow
+from service.jobs.store import Store
+from service.course.submissions import BatchInputError, Submission, read_submissions
+from service.jobs.views import job_view
 
 #: How often the watcher looks at a batch's jobs.
 WATCH_INTERVAL_S = 0.25

@@ -28,8 +28,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from .config import Settings
-from .report import student_dirname
+from service.config import Settings
+from service.course.report import student_dirname
 
 #: Entries that archivers add and nobody submitted.
 IGNORED_TOP_LEVEL = ("__MACOSX",)

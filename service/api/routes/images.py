@@ -6,12 +6,12 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Response
 
-from ..auth import CallerDep, get_caller
-from ..deps import Manager
-from ..errors import ApiError, error_responses
-from ..jobs import JobConflict
-from ..media import EXRResponse, PNGResponse
-from .jobs import job_for
+from service.auth.tokens import CallerDep, get_caller
+from service.api.deps import Manager
+from service.errors import ApiError, error_responses
+from service.jobs.manager import JobConflict
+from service.api.media import EXRResponse, PNGResponse
+from service.api.routes.jobs import job_for
 
 router = APIRouter(prefix="/jobs", tags=["images"], dependencies=[Depends(get_caller)],
                    responses=error_responses(401, 404, 422, 429))

@@ -17,10 +17,10 @@ from urllib.parse import quote
 
 import numpy as np
 
-from service.contact_sheet import placeholder, thumbnail
+from service.course.contact_sheet import placeholder, thumbnail
 
 if TYPE_CHECKING:
-    from service.report import SubmissionRow
+    from service.course.report import SubmissionRow
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 1.5em; color: #141414; background: #fafafa; }
@@ -118,7 +118,7 @@ def _list(kind: str, items: list[str]) -> str:
 
 def _folder(row: "SubmissionRow") -> str:
     """The student's folder as a relative URL (report.student_dirname, percent-encoded)."""
-    from service.report import student_dirname
+    from service.course.report import student_dirname
     return quote(student_dirname(row.student), safe="")
 
 
@@ -189,7 +189,7 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
     """The page. thumbnails as for the contact sheet; flip_maps (uint8 FLIP error maps by
     student) are shown under the FLIP figures."""
     flip_maps = flip_maps or {}
-    from service.report import counts
+    from service.course.report import counts
     number = ' data-type="number"'
     heads = "".join(
         f'<th scope="col"{number if numeric else ""}>'

@@ -12,11 +12,11 @@ import json
 
 from fastapi import APIRouter
 
-from ..auth import CallerDep
-from ..deps import Manager, SettingsDep
-from ..errors import error_responses
-from ..media import EventStreamResponse
-from ..views import job_view
+from service.auth.tokens import CallerDep
+from service.api.deps import Manager, SettingsDep
+from service.errors import error_responses
+from service.api.media import EventStreamResponse
+from service.jobs.views import job_view
 
 router = APIRouter(tags=["jobs"])
 #: One event of the stream (OpenAPI 3.1: the schema of an event stream describes each event).

@@ -14,15 +14,15 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
-from ..auth import Caller, get_caller
-from ..batches import Batch, BatchManager, BatchNotFound, BatchOptions
-from ..deps import BatchesDep, PageDep
-from ..errors import ApiError, error_responses, validation_lines
-from ..jobs import JobConflict
-from ..media import CSVResponse, JSONBytes, PNGResponse
-from ..pagination import PAGE_HEADERS
-from ..report import SubmissionRow, counts
-from ..submissions import BatchInputError
+from service.auth.tokens import Caller, get_caller
+from service.course.batches import Batch, BatchManager, BatchNotFound, BatchOptions
+from service.api.deps import BatchesDep, PageDep
+from service.errors import ApiError, error_responses, validation_lines
+from service.jobs.manager import JobConflict
+from service.api.media import CSVResponse, JSONBytes, PNGResponse
+from service.api.pagination import PAGE_HEADERS
+from service.course.report import SubmissionRow, counts
+from service.course.submissions import BatchInputError
 
 
 def staff_only(caller: Caller = Depends(get_caller)) -> Caller:

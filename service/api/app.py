@@ -8,17 +8,19 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-from . import errors, log_redaction
-from .auth import TokenStore
-from .body_limit import BodyLimit
-from .config import Settings
-from .denoise import Denoiser
-from .jobs import JobManager
-from .batches import BatchManager
-from .quotas import RateLimiter
-from .routes import batches, denoised, events, health, images, jobs, ui
-from .scene_schema import openapi_components
-from .store import Store
+from service import errors
+
+from service.api import log_redaction
+from service.auth.tokens import TokenStore
+from service.api.body_limit import BodyLimit
+from service.config import Settings
+from service.jobs.denoise import Denoiser
+from service.jobs.manager import JobManager
+from service.course.batches import BatchManager
+from service.auth.quotas import RateLimiter
+from service.api.routes import batches, denoised, events, health, images, jobs, ui
+from service.api.scene_schema import openapi_components
+from service.jobs.store import Store
 
 log = logging.getLogger("paintfarm")
 

@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import BaseModel, field_validator
 
 from service.config import MAX_DIRNAME_BYTES
-from service.grading import Grade
+from service.course.grading import Grade
 from tracer import write_image
 
 #: Every status a row can have, finished ones first (the order of counts and of the page's tally).
@@ -325,8 +325,8 @@ def write_report(out_dir: str | Path, rows: list[SubmissionRow],
     Returns the paths written."""
     from PIL import Image
 
-    from service.contact_sheet import contact_sheet
-    from service.report_html import report_html
+    from service.course.contact_sheet import contact_sheet
+    from service.course.report_html import report_html
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

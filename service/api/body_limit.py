@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 
-from .errors import body as error_body
+from service.errors import body as error_body
 
 
 #: The one route with a limit of its own: a batch upload is a zip of a whole class's scenes.

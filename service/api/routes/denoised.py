@@ -1,4 +1,4 @@
-"""/jobs/{id}/denoised.png: the denoised preview of the current image (service.denoise)."""
+"""/jobs/{id}/denoised.png: the denoised preview of the current image (service.jobs.denoise)."""
 from __future__ import annotations
 
 from email.utils import formatdate
@@ -6,14 +6,14 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 
-from ..auth import CallerDep, get_caller
-from ..denoise import DenoiseUnavailable
-from ..deps import Manager
-from ..errors import ApiError, error_responses
-from ..jobs import JobConflict
-from ..media import PNGResponse
-from .images import _declared
-from .jobs import job_for
+from service.auth.tokens import CallerDep, get_caller
+from service.jobs.denoise import DenoiseUnavailable
+from service.api.deps import Manager
+from service.errors import ApiError, error_responses
+from service.jobs.manager import JobConflict
+from service.api.media import PNGResponse
+from service.api.routes.images import _declared
+from service.api.routes.jobs import job_for
 
 router = APIRouter(prefix="/jobs", tags=["images"], dependencies=[Depends(get_caller)],
                    responses=error_responses(401, 404, 422, 429, 501))

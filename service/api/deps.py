@@ -8,11 +8,11 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from .auth import Caller, CallerDep, Role, get_caller
-from .batches import BatchManager
-from .config import Settings
-from .jobs import JobManager
-from .pagination import Page, PageDep
+from service.auth.tokens import Caller, CallerDep, Role, get_caller
+from service.course.batches import BatchManager
+from service.config import Settings
+from service.jobs.manager import JobManager
+from service.api.pagination import Page, PageDep
 
 __all__ = ["BatchesDep", "Caller", "CallerDep", "Manager", "Page", "PageDep", "Role", "SettingsDep",
            "get_caller", "get_manager", "get_settings"]

@@ -11,18 +11,18 @@ from pydantic import TypeAdapter
 
 from tracer import SceneError, compile_scene
 
-from .. import quotas
-from ..auth import Caller, CallerDep, get_caller
-from ..deps import Manager, SettingsDep
-from ..errors import ApiError, error_responses
-from ..limits import scene_errors, scene_limits
-from ..jobs import FINISHED, JobConflict, JobNotFound, JobStatus
-from ..media import CSVResponse, EventStreamResponse, JSONBytes
-from ..pagination import PAGE_HEADERS, PageDep
-from ..records import ConvergencePoint
-from ..scene_schema import parse_request_scene
-from ..schemas import JobCreate, JobSummary, JobView
-from ..views import job_summary, job_view
+from service.auth import quotas
+from service.auth.tokens import Caller, CallerDep, get_caller
+from service.api.deps import Manager, SettingsDep
+from service.errors import ApiError, error_responses
+from service.jobs.limits import scene_errors, scene_limits
+from service.jobs.manager import FINISHED, JobConflict, JobNotFound, JobStatus
+from service.api.media import CSVResponse, EventStreamResponse, JSONBytes
+from service.api.pagination import PAGE_HEADERS, PageDep
+from service.jobs.records import ConvergencePoint
+from service.api.scene_schema import parse_request_scene
+from service.api.schemas import JobCreate, JobSummary, JobView
+from service.jobs.views import job_summary, job_view
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], dependencies=[Depends(get_caller)],
                    responses=error_responses(401, 422, 429))

@@ -1,9 +1,60 @@
-"""Job records -> the public JobSummary (lists) and JobView (one job)."""
+"""Job records -> the public JobSummary (lists) and JobView (one job): a job's shape, as the API,
+the SSE events and a batch's records all show it."""
 from __future__ import annotations
 
-from . import denoise
-from .jobs import FINISHED, Job, JobStatus, StopReason, eta_seconds
-from .schemas import JobSummary, JobView, Progress
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from service.jobs import denoise
+from service.jobs.manager import FINISHED, Job, JobStatus, StopReason, eta_seconds
+from service.jobs.records import ConvergencePoint
+
+
+class Progress(BaseModel):
+    passes_done: int
+    passes_total: int
+    spp_done: int = Field(description="the passes' spp summed: with adaptive sampling the spp "
+                          "of a uniform render of the same ray cost")
+    spp_target: int
+    spp_mean: float = Field(description="samples taken per pixel, averaged over the image")
+    tiles_done: int = Field(description="tiles of the current pass")
+    tiles_total: int
+    fraction: float = Field(ge=0, le=1)
+
+
+class JobSummary(BaseModel):
+    """A job as GET /jobs lists it: everything but the convergence curve."""
+    id: str
+    name: str
+    status: JobStatus
+    owner: str | None = Field(description="token name of the submitter (null without tokens)")
+    priority: int
+    progress: Progress
+    elapsed_s: float
+    eta_s: float | None
+    samples_per_s: float | None
+    rays_per_s: float | None
+    invalid_samples: int
+    invalid_sample_records: list[list[int]] = Field(description="(x, y, sample) of the first few")
+    error: str | None
+    stop_reason: StopReason | None
+    warnings: list[str]
+    tile_size: int
+    time_limit_s: float | None
+    target_error: float | None
+    adaptive: bool = Field(description="whether this job samples adaptively (the request's "
+                           "adaptive, or its default)")
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    updated_at: float
+    links: dict[str, str]
+
+
+class JobView(JobSummary):
+    """A job with its convergence curve (GET /jobs/{id}, the POST answer, the SSE events)."""
+    convergence: list[ConvergencePoint]
 
 
 def _fields(job: Job) -> dict:

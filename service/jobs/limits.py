@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from tracer import Scene, SceneError
 
-from .config import Settings
+from service.config import Settings
 
 
 def scene_limits(scene: Scene, settings: Settings, prefix: str = "scene") -> list[str]:

@@ -14,8 +14,8 @@ from typing import Annotated, Callable, Iterable, TypeVar
 
 from fastapi import Depends, Query, Request, Response
 
-from .config import Settings
-from .errors import ApiError
+from service.config import Settings
+from service.errors import ApiError
 
 T = TypeVar("T")
 

@@ -12,7 +12,7 @@ Rules JSON Schema cannot state (a material name must be defined in `materials`, 
 must not be parallel to the view, a plane's normal must be non-zero, width x height <= the pixel
 limit) are written into the descriptions; the service still checks them and answers 422.
 
-    python -m service.scene_schema > docs/scene.schema.json   # regenerate the shipped file
+    python -m service.api.scene_schema > docs/scene.schema.json   # regenerate the shipped file
 """
 from __future__ import annotations
 
@@ -32,10 +32,10 @@ from tracer import constants as C
 from tracer import scene as scene_module
 from tracer.scene import Scene, format_errors
 
-from .config import Settings
+from service.config import Settings
 
 SCHEMA_ID = "https://paintfarm.invalid/scene.schema.json"
-SHIPPED_FILE = Path(__file__).resolve().parents[1] / "docs" / "scene.schema.json"
+SHIPPED_FILE = Path(__file__).resolve().parents[2] / "docs" / "scene.schema.json"
 
 #: Descriptions for fields the tracer does not comment, keyed "Model.field".
 FIELD_NOTES = {

@@ -22,8 +22,8 @@ BAR_COUNTS = ("done", "invalid", "failed", "canceled")
 def _options(args):
     from pydantic import ValidationError
 
-    from .batches import BatchOptions
-    from .errors import validation_lines
+    from service.course.batches import BatchOptions
+    from service.errors import validation_lines
     fields = {"spp": args.spp, "time_limit_s": args.time_limit_s, "target_error": args.target_error,
               "seed": args.seed, "priority": args.priority, "pass_flip": args.pass_flip,
               "name": args.name or Path(args.submissions).stem, "tile_size": args.tile_size,
@@ -61,11 +61,11 @@ def cmd_batch(args) -> None:
     from tracer import SceneError, load_scene
     from workers import LocalPool
 
-    from .batches import BatchManager
-    from .config import Settings
-    from .jobs import JobManager
-    from .store import Store
-    from .submissions import BatchInputError
+    from service.course.batches import BatchManager
+    from service.config import Settings
+    from service.jobs.manager import JobManager
+    from service.jobs.store import Store
+    from service.course.submissions import BatchInputError
 
     reference_scene = None
     if args.reference_scene:
@@ -93,7 +93,7 @@ def cmd_batch(args) -> None:
                                    reference_scene=reference_scene)
         except BatchInputError as err:
             _fail(err.errors)
-        from .report import counts
+        from service.course.report import counts
         with tqdm(total=len(batch.record.rows), unit="submission", desc="batch",
                   disable=args.quiet) as bar:
             def show(b):
@@ -126,7 +126,7 @@ def _remote(args, options, source: Path, out: Path) -> None:
     import httpx
     from tqdm import tqdm
 
-    from .submissions import unsafe_name
+    from service.course.submissions import unsafe_name
     if args.reference or args.reference_scene:
         _fail(["--reference/--reference-scene: with --server, render the reference as a job and "
                "give its id as the batch option reference_job (POST /batches)"])
@@ -175,7 +175,7 @@ def _remote(args, options, source: Path, out: Path) -> None:
 
 def cmd_compare(args) -> None:
     """relMSE, FLIP and PSNR of one image against another: how a batch grades, for one pair."""
-    from . import grading
+    from service.course import grading
     try:
         reference = grading.load_reference(args.reference)
         image = grading.load_reference(args.image)

@@ -1,6 +1,6 @@
 """Persistence: SQLite for job records, files for films. The only module with SQL.
 
-A job record (service.records.JobRecord) is stored as its JSON keyed by id (plus the columns
+A job record (service.jobs.records.JobRecord) is stored as its JSON keyed by id (plus the columns
 the list filters on); the film of a job is jobs/<id>/film.npz, written atomically after every
 pass. A batch record is a JSON document too; a batch's submissions and output files live
 under batches/<id>/.
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from .records import JobRecord
+from service.jobs.records import JobRecord
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (

@@ -16,7 +16,7 @@ import numpy as np
 
 from tracer import encode_image
 
-from .jobs import JobManager
+from service.jobs.manager import JobManager
 
 
 def available() -> bool:

@@ -23,9 +23,9 @@ from tracer import (DEFAULT_SCENE, Film, Scene, builtin_scenes, compile_scene, e
 from workers.compiler import KernelCompiler
 from workers.passes import run_passes
 
-from .config import Settings
-from .records import ACTIVE, FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
-from .store import Store
+from service.config import Settings
+from service.jobs.records import ACTIVE, FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
+from service.jobs.store import Store
 
 __all__ = ["ACTIVE", "FINISHED", "Job", "JobConflict", "JobManager", "JobNotFound", "JobStatus",
            "StopReason", "eta_seconds"]
@@ -222,7 +222,7 @@ class JobManager:
 
     def linear_image(self, job_id: str) -> tuple[np.ndarray, int, float]:
         """(mean linear radiance as float32, film version, time it landed) of the job's current
-        film: what a derived preview (service.denoise) or a batch's grading starts from."""
+        film: what a derived preview (service.jobs.denoise) or a batch's grading starts from."""
         job = self.get(job_id)
         with job.lock:
             if job.film is None or job.record.passes_done == 0:

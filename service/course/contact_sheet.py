@@ -19,7 +19,7 @@ from service.config import (SHEET_COLUMNS, SHEET_FONT_PX, SHEET_FONTS, SHEET_LAB
 from tracer import to_display
 
 if TYPE_CHECKING:
-    from service.report import SubmissionRow
+    from service.course.report import SubmissionRow
 
 BACKGROUND = (250, 250, 250)
 THUMB_BACKGROUND = (24, 24, 24)       # behind a thumbnail of another aspect ratio

@@ -1,9 +1,9 @@
 """The web pages under /ui/: HTML, CSS and JS modules that use only the public JSON API.
 
-Each page is the content of its <main> (service/pages/NAME.html) inside one layout
-(service/pages/layout.html: the head, the top bar and its nav), so the five pages share one
+Each page is the content of its <main> (service/api/pages/NAME.html) inside one layout
+(service/api/pages/layout.html: the head, the top bar and its nav), so the five pages share one
 header instead of five copies. The id in a page's path is read by the page's script; CSS and JS
-are served as they are from service/web/."""
+are served as they are from service/api/web/."""
 from __future__ import annotations
 
 from functools import lru_cache
@@ -16,7 +16,7 @@ from fastapi.staticfiles import StaticFiles
 
 from tracer import builtin_scenes
 
-from ..errors import ApiError
+from service.errors import ApiError
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 PAGES_DIR = Path(__file__).resolve().parent.parent / "pages"
