@@ -43,20 +43,35 @@ def loopback(host: str) -> bool:
 
 
 def _openapi(app: FastAPI):
-    """FastAPI's document plus the scene format's schema (JobCreate.scene refers to it)."""
-    if app.openapi_schema is None:
+    """FastAPI's document plus the scene format's schema (JobCreate.scene refers to it).
+
+    The document tells the truth about the mode the service is in: with tokens off (no token
+    created yet, the default on loopback) no route asks for one, so it declares no security at
+    all; once a token exists every route enforces it and the document says so. Tokens can be
+    added while the service runs, so each mode's document is built once and chosen per request.
+    """
+    secured = app.state.tokens.enabled
+    cached = app.state.openapi_docs.get(secured)
+    if cached is None:
         doc = get_openapi(title=app.title, version=app.version, description=app.description,
                           routes=app.routes, tags=app.openapi_tags)
-        components = doc.setdefault("components", {}).setdefault("schemas", {})
-        components.update(openapi_components(app.state.settings))
-        components.update(errors.openapi_components())
-        components.update(batches.openapi_components())
+        components = doc.setdefault("components", {})
+        schemas = components.setdefault("schemas", {})
+        schemas.update(openapi_components(app.state.settings))
+        schemas.update(errors.openapi_components())
+        schemas.update(batches.openapi_components())
         for operations in doc["paths"].values():
             for method, op in operations.items():
-                if method not in ("get", "head") and "security" in op:
+                if not secured:
+                    op.pop("security", None)
+                    responses = op.get("responses", {})
+                    responses.pop("401", None)
+                elif method not in ("get", "head") and "security" in op:
                     op["security"] = [{"HTTPBearer": []}]  # ?token= and the cookie: GET only
-        app.openapi_schema = doc
-    return app.openapi_schema
+        if not secured:
+            components.pop("securitySchemes", None)
+        app.state.openapi_docs[secured] = cached = doc
+    return cached
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -100,5 +115,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(denoised.router)
     app.include_router(events.router)
     ui.install(app)
+    app.state.openapi_docs = {}
     app.openapi = lambda: _openapi(app)
     return app

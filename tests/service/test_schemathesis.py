@@ -18,6 +18,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import httpx
+import pytest
+
 from tests.service.test_auth import token
 
 SCHEMATHESIS = Path(sys.executable).parent / "schemathesis"
@@ -26,16 +29,38 @@ EXAMPLES = 8
 SEED = 11
 
 
-def test_schemathesis_finds_no_contract_failures(make_server, tmp_path):
+@pytest.mark.parametrize("tokens", ["off", "on"])
+def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
+    """Both modes: tokens off (the loopback default) declares no security and needs none; tokens
+    on declares it on every route and ignored_auth checks that each route enforces it."""
     server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
                                          "PAINTFARM_PREWARM": "false"})
-    staff = token(server.data_dir, "add", "fuzz", "--role", "staff")  # auth on: ignored_auth applies
+    auth = []
+    if tokens == "on":
+        staff = token(server.data_dir, "add", "fuzz", "--role", "staff")
+        auth = ["-H", f"Authorization: Bearer {staff}"]
     run = subprocess.run(
         [str(SCHEMATHESIS), "run", f"{server.url}/openapi.json", "--checks", "all",
          "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events", "--exclude-path", "/events",
-         "-H", f"Authorization: Bearer {staff}", "-n", str(EXAMPLES), "--seed", str(SEED),
+         *auth, "-n", str(EXAMPLES), "--seed", str(SEED),
          "-w", "1", "--request-timeout", "30", "--no-color"],
         capture_output=True, text=True, timeout=400, cwd=tmp_path)  # its .schemathesis cache
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-6000:]
     assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
+
+
+def test_openapi_declares_security_only_when_tokens_are_on(make_server):
+    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
+                                         "PAINTFARM_PREWARM": "false"})
+    doc = httpx.get(f"{server.url}/openapi.json").json()
+    assert "securitySchemes" not in doc.get("components", {})
+    ops = [op for path in doc["paths"].values() for op in path.values()]
+    assert ops and not any("security" in op or "401" in op["responses"] for op in ops)
+    staff = token(server.data_dir, "add", "doc", "--role", "staff")
+    doc = httpx.get(f"{server.url}/openapi.json", headers={"Authorization": f"Bearer {staff}"}).json()
+    assert set(doc["components"]["securitySchemes"]) >= {"HTTPBearer"}
+    secured = [op for path in doc["paths"].values() for op in path.values() if "security" in op]
+    assert secured and all("401" in op["responses"] for op in secured)
+    # Every route that declares security enforces it: without a token, 401.
+    assert httpx.get(f"{server.url}/jobs").status_code == 401
