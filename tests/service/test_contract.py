@@ -56,7 +56,9 @@ def test_openapi_declares_scene_errors_and_media_types(server):
     assert media["/jobs/{job_id}/convergence.csv"] == ["text/csv"]
     assert media["/jobs/{job_id}/events"] == ["text/event-stream"]
     assert {"404", "409", "304"} <= doc["paths"]["/jobs/{job_id}/image.png"]["get"]["responses"].keys()
-    assert {"413", "422", "401", "429"} <= doc["paths"]["/jobs"]["post"]["responses"].keys()
+    # Tokens are off on this server: no 401 is declared (test_schemathesis checks the mode with tokens).
+    assert {"413", "422", "429"} <= doc["paths"]["/jobs"]["post"]["responses"].keys()
+    assert "401" not in doc["paths"]["/jobs"]["post"]["responses"]
 
 
 @pytest.mark.parametrize("method,path", [("PUT", "/jobs/abc"), ("PATCH", "/jobs"),
