@@ -1,0 +1,118 @@
+"""The docs cannot drift: every field of the scene format is documented in docs/scene-format.md,
+and every relative link in README.md and docs/*.md leads to a file (and heading) that exists.
+
+The scene's JSON Schema is generated from the pydantic models in tracer/scene.py (the source of
+truth), so a field added there without a line in the reference fails here."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from service.api.scene_schema import scene_json_schema
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENE_DOC = ROOT / "docs" / "scene-format.md"
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+FENCE = re.compile(r"^(```|~~~).*?^\1", re.S | re.M)
+CODE_SPAN = re.compile(r"(`+)(.+?)\1", re.S)
+LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+HEADING = re.compile(r"^#{1,6}\s+(.+?)\s*#*\s*$", re.M)
+
+
+def schema_names(schema) -> tuple[set[str], set[str]]:
+    """(property names of every object, string values of every enum and const) in a schema."""
+    props, values = set(), set()
+
+    def walk(node):
+        if isinstance(node, dict):
+            if isinstance(node.get("properties"), dict):
+                props.update(node["properties"])
+            for v in node.get("enum", ()):
+                if isinstance(v, str):
+                    values.add(v)
+            if isinstance(node.get("const"), str):
+                values.add(node["const"])
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(schema)
+    return props, values
+
+
+def code_spans(markdown: str) -> set[str]:
+    """Every inline code span's text, without surrounding quotes: `name` and `"name"` alike."""
+    return {m.group(2).strip().strip('"') for m in CODE_SPAN.finditer(FENCE.sub("", markdown))}
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor for a heading: lower case, punctuation dropped, spaces to hyphens."""
+    text = CODE_SPAN.sub(lambda m: m.group(2), heading).lower()
+    text = re.sub(r"[^\w\- ]", "", text)
+    return text.replace(" ", "-")
+
+
+def anchors(path: Path) -> set[str]:
+    text = FENCE.sub("", path.read_text(encoding="utf-8"))
+    return {slug(h) for h in HEADING.findall(text)}
+
+
+def relative_links(path: Path) -> list[str]:
+    text = FENCE.sub("", path.read_text(encoding="utf-8"))
+    text = CODE_SPAN.sub("", text)  # a link written as code is an example, not a link
+    return [t for t in LINK.findall(text) if not re.match(r"^[a-z][a-z0-9+.-]*:", t, re.I)]
+
+
+def test_walker_finds_nested_fields():
+    """The walk reaches every level: top-level keys, nested objects and enum values."""
+    props, values = schema_names(scene_json_schema())
+    assert {"camera", "render", "russian_roulette", "stop_probability", "translate", "fresnel"} <= props
+    assert {"sobol", "nee", "schlick", "throughput", "sphere", "mesh", "glass"} <= values
+    spans = code_spans("a `name` and `\"sobol\"` but not\n```\n`hidden`\n```\n")
+    assert spans == {"name", "sobol"}
+
+
+def test_every_scene_field_is_documented():
+    props, _ = schema_names(scene_json_schema())
+    documented = code_spans(SCENE_DOC.read_text(encoding="utf-8"))
+    missing = sorted(props - documented)
+    assert not missing, f"scene fields not documented in docs/scene-format.md as `name`: {missing}"
+
+
+def test_every_scene_value_is_documented():
+    """Enum values (sampler, integrator, ...) and object/material types too."""
+    _, values = schema_names(scene_json_schema())
+    documented = code_spans(SCENE_DOC.read_text(encoding="utf-8"))
+    missing = sorted(values - documented)
+    assert not missing, f"scene values not documented in docs/scene-format.md as `value`: {missing}"
+
+
+def test_shipped_schema_is_current():
+    """docs/scene.schema.json is what `python -m service.api.scene_schema` writes."""
+    shipped = json.loads((ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8"))
+    assert shipped == scene_json_schema(), \
+        "regenerate: python -m service.api.scene_schema > docs/scene.schema.json"
+
+
+def test_slug_matches_github():
+    assert slug("Choosing `--pass-flip`") == "choosing---pass-flip"
+    assert slug("Defaults and the lecture's options") == "defaults-and-the-lectures-options"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_resolve(doc: Path):
+    broken = []
+    for target in relative_links(doc):
+        file_part, _, anchor = target.partition("#")
+        dest = (doc.parent / file_part).resolve() if file_part else doc
+        if not dest.exists():
+            broken.append(f"{target}: no such file")
+        elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
+            broken.append(f"{target}: no heading #{anchor} in {dest.relative_to(ROOT)}")
+    assert not broken, f"{doc.relative_to(ROOT)}: broken links: {broken}"
