@@ -116,3 +116,12 @@ def test_relative_links_resolve(doc: Path):
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
             broken.append(f"{target}: no heading #{anchor} in {dest.relative_to(ROOT)}")
     assert not broken, f"{doc.relative_to(ROOT)}: broken links: {broken}"
+
+
+def test_every_setting_is_documented():
+    """Every field of service.config.Settings appears in docs/api.md as its PAINTFARM_* variable."""
+    from service.config import Settings
+    documented = code_spans((ROOT / "docs" / "api.md").read_text(encoding="utf-8"))
+    missing = sorted(f"PAINTFARM_{name.upper()}" for name in Settings.model_fields
+                     if f"PAINTFARM_{name.upper()}" not in documented)
+    assert not missing, f"settings not documented in docs/api.md as `PAINTFARM_NAME`: {missing}"
