@@ -15,6 +15,36 @@ sys.path.insert(0, str(ROOT))
 
 from tests import stability_cases as cases  # noqa: E402
 
+#: The section after the measured cases: what in the design keeps them right, and how to run them.
+ROBUSTNESS = """## Robustness by design
+
+What keeps the extreme cases above, and a few more, right (the reasoning is in each module's
+docstring; the scene's limits are in [scene-format.md](scene-format.md#limits)):
+
+- The kernels compute in float64 throughout: long glass chains and distant lights (cases 1-5)
+  need it, so float32 was not tried.
+- Coordinates, radii and emission are limited to +-1e100 so their squares stay finite in the
+  intersection tests and the second-moment buffer.
+- Triangles use the watertight test of Woop, Benthin and Wald (JCGT 2013), with the edge
+  function's two products kept out of FMA contraction (which broke the symmetry of a shared
+  edge: 4 leaks of 2562 rays through an icosphere's edges). Tested: 0 leaks for rays at every
+  vertex and edge midpoint of an icosphere, a noisy grid and an OBJ written by trimesh
+  (`tests/tracer/test_triangles.py`); a ray never tests the triangle it leaves.
+- The BVH's boxes are enlarged by their rounding-error bound, and ties in t go to the lower
+  object id, so the BVH returns the identical closest hit as the linear loop (tested on 20,000
+  rays); the shadow ray's any-hit answer is checked against the closest hit on 4000 rays per
+  scene (`tests/tracer/test_shadow_rays.py`).
+- Degenerate triangles (zero area, NaN) are dropped at load with a warning that counts them.
+- An invalid sample (NaN, Inf, negative) is dropped and counted, never written; the first few
+  are reported as (x, y, sample), and `paintfarm render SCENE --pixel X,Y --sample I` replays
+  one exactly, printing every vertex of its path.
+
+Run the cases: `.venv/bin/python -m pytest -q tests/tracer/test_stability.py` (the default run)
+and `.venv/bin/python -m pytest -q -m slow tests/tracer/test_stability.py` (the sweeps);
+regenerate this page with `.venv/bin/python bench/stability_report.py` (`--fast` for the default
+cases only).
+"""
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -54,7 +84,7 @@ def main() -> None:
               "- The fixed (lecture) roulette with survival s has infinite variance once albedo > √s "
               "(0.949 for s = 0.9): jobs and renders of such scenes carry a warning (case 6b).",
               "- Emission above 1e100 is rejected (its square must stay finite in the second-moment "
-              "buffer); 1e30 renders finite (case 7).", ""]
+              "buffer); 1e30 renders finite (case 7).", "", ROBUSTNESS]
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text("\n".join(lines))
     print(f"wrote {args.output}: {failed} failed", file=sys.stderr)
