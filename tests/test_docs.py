@@ -125,3 +125,45 @@ def test_every_setting_is_documented():
     missing = sorted(f"PAINTFARM_{name.upper()}" for name in Settings.model_fields
                      if f"PAINTFARM_{name.upper()}" not in documented)
     assert not missing, f"settings not documented in docs/api.md as `PAINTFARM_NAME`: {missing}"
+
+
+BASH_BLOCK = re.compile(r"^```(?:bash|sh)\n(.*?)^```", re.S | re.M)
+
+
+def paintfarm_commands(markdown: str) -> list[list[str]]:
+    """The arguments of every `paintfarm ...` command in the bash blocks of a page (continued
+    lines joined, `&&` / `;` / `|` chains split, comments dropped)."""
+    import shlex
+    out = []
+    for block in BASH_BLOCK.findall(markdown):
+        for line in block.replace("\\\n", " ").splitlines():
+            words = shlex.split(line, comments=True)
+            command: list[str] = []
+            for w in words + [";"]:
+                if w in ("&&", "||", ";", "|"):
+                    if command and Path(command[0]).name == "paintfarm":
+                        out.append(command[1:])
+                    command = []
+                elif command or "=" not in w:  # skip VAR=value prefixes
+                    command.append(w)
+    return out
+
+
+def test_paintfarm_commands_in_the_docs_parse():
+    """Every `paintfarm` command the README and docs show uses options the CLI has."""
+    from service.cli import build_parser
+    commands = [(doc, c) for doc in DOCS for c in paintfarm_commands(doc.read_text(encoding="utf-8"))]
+    assert len(commands) >= 5  # the README's set-up line alone has two
+    bad = []
+    for doc, argv in commands:
+        try:
+            build_parser().parse_args(argv)
+        except SystemExit:
+            bad.append(f"{doc.relative_to(ROOT)}: paintfarm {' '.join(argv)}")
+    assert not bad, f"commands the CLI rejects: {bad}"
+
+
+def test_command_extraction():
+    text = ("```bash\n.venv/bin/pip install -e . && .venv/bin/paintfarm render -o x.png && "
+            "paintfarm serve\nX=1 paintfarm bench \\\n  --json  # a comment\n```\n")
+    assert paintfarm_commands(text) == [["render", "-o", "x.png"], ["serve"], ["bench", "--json"]]
