@@ -167,3 +167,17 @@ def test_command_extraction():
     text = ("```bash\n.venv/bin/pip install -e . && .venv/bin/paintfarm render -o x.png && "
             "paintfarm serve\nX=1 paintfarm bench \\\n  --json  # a comment\n```\n")
     assert paintfarm_commands(text) == [["render", "-o", "x.png"], ["serve"], ["bench", "--json"]]
+
+
+JSON_BLOCK = re.compile(r"^```json\n(.*?)^```", re.S | re.M)
+
+
+def test_example_scenes_are_valid():
+    """The example scenes the README and the reference show are scenes the tracer accepts."""
+    from tracer import parse_scene
+    scenes = [(doc, block) for doc in (ROOT / "README.md", SCENE_DOC)
+              for block in JSON_BLOCK.findall(doc.read_text(encoding="utf-8")) if '"objects"' in block]
+    assert len(scenes) >= 2
+    for doc, block in scenes:
+        scene = parse_scene(block)
+        assert scene.objects, f"{doc.name}: the example scene has no objects"
