@@ -60,7 +60,7 @@ class Settings(BaseModel):
     prewarm: bool = True
     #: Niceness added to local worker processes: renders run at a lower CPU priority than the
     #: service process, so the API and the pass engine stay responsive while renders saturate
-    #: the cores (0 turns it off; see README "Service" for the measured latency).
+    #: the cores (0 turns it off; see docs/performance.md, "Worker niceness").
     worker_nice: int = Field(10, ge=0, le=19)
     #: Jobs rendering at once; more wait in the queue (their tiles share the pool fairly).
     max_running_jobs: int = 8

@@ -8,7 +8,7 @@ The tree is three flat arrays (the traversal is tracer.kernels.bvh):
 Binned SAH as in pbrt-v4 (4.3): centroids binned into BVH_BUCKETS buckets along the widest
 centroid axis, the cheapest of the bucket boundaries taken if it beats a leaf; leaves hold at
 most BVH_MAX_LEAF primitives. Iterative with an explicit stack, O(n log n): one million
-triangles build in about a second (README).
+triangles build in about a second (docs/performance.md).
 """
 from __future__ import annotations
 

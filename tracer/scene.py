@@ -2,7 +2,7 @@
 
 A scene is JSON. Unknown keys are errors, NaN and Infinity are errors, and every error names the
 field path and the rule, e.g. ``objects[3].radius: must be > 0``. Whatever a scene leaves out
-gets the default documented on its field here (and in the README).
+gets the default documented on its field here (and in docs/scene-format.md, which tests/test_docs.py keeps complete).
 """
 from __future__ import annotations
 
