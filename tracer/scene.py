@@ -2,7 +2,8 @@
 
 A scene is JSON. Unknown keys are errors, NaN and Infinity are errors, and every error names the
 field path and the rule, e.g. ``objects[3].radius: must be > 0``. Whatever a scene leaves out
-gets the default documented on its field here (and in docs/scene-format.md, which tests/test_docs.py keeps complete).
+gets the default documented on its field here and in docs/scene-format.md (tests/test_docs.py
+fails when a field of the schema is missing there).
 """
 from __future__ import annotations
 
