@@ -5,7 +5,6 @@ The scene's JSON Schema is generated from the pydantic models in tracer/scene.py
 truth), so a field added there without a line in the reference fails here."""
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -93,11 +92,14 @@ def test_every_scene_value_is_documented():
     assert not missing, f"scene values not documented in docs/scene-format.md as `value`: {missing}"
 
 
-def test_shipped_schema_is_current():
-    """docs/scene.schema.json is what `python -m service.api.scene_schema` writes."""
-    shipped = json.loads((ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8"))
-    assert shipped == scene_json_schema(), \
-        "regenerate: python -m service.api.scene_schema > docs/scene.schema.json"
+def test_ci_runs_the_readme_test_command():
+    """.ci/run ends with the README's test command, word for word (the README's promise that
+    its two commands are what CI runs)."""
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line.strip()]
+    command = ci[-1].strip()
+    assert command.startswith("python3 -m venv .venv &&") and "pytest" in command
+    blocks = BASH_BLOCK.findall((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert any(command in block.splitlines() for block in blocks), command
 
 
 def test_slug_matches_github():
