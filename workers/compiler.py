@@ -10,17 +10,19 @@ leaves the kernel in the disk cache (tracer.cache), where the render workers loa
 job still runs on the one kernel of its feature set.
 
 The processes run at the render workers' lower CPU priority (nice), so the API stays responsive
-while they compile; they stay up between compiles, so the helpers every variant shares
+while they compile; they die with the process that owns the pool (workers.lifeline), and
+shutdown() kills them at once, mid-compile too (an abandoned compile leaves nothing in the disk
+cache, which writes atomically: the next start compiles it again); they stay up between compiles, so the helpers every variant shares
 (kernels.jit.shared_kernel) are loaded once per process.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
+from . import lifeline
 from tracer import CompiledScene, Features, warm_up
 from tracer.specialise import kernel_ready
 
@@ -84,7 +86,7 @@ class KernelCompiler:
     def _submit(self, scene: CompiledScene) -> Future:
         for attempt in range(2):
             if self._pool is None:
-                self._pool = ProcessPoolExecutor(self._processes, mp_context=mp.get_context("spawn"),
+                self._pool = ProcessPoolExecutor(self._processes, mp_context=lifeline.context(),
                                                  initializer=_lower_priority, initargs=(self._nice,))
             try:
                 future = self._pool.submit(_compile, scene)
@@ -96,7 +98,11 @@ class KernelCompiler:
         raise RuntimeError("the kernel compile pool cannot start processes")
 
     def shutdown(self) -> None:
+        """Stop now: queued compiles are cancelled, running ones abandoned (their processes
+        killed), and a job waiting on one gets BrokenProcessPool."""
         with self._lock:
             pool, self._pool = self._pool, None
         if pool is not None:
+            processes = list((getattr(pool, "_processes", None) or {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
+            lifeline.stop_processes(processes, 0.0)

@@ -12,19 +12,22 @@ number, so tasks of equal priority from different jobs interleave and no job sta
 big one.
 
 Worker processes run at a lower CPU priority (nice) than the process that owns the pool, so an
-API in that process answers promptly while the workers saturate the cores.
+API in that process answers promptly while the workers saturate the cores. They die with the
+process that owns the pool, however it dies (workers.lifeline), and shutdown() stops them within
+lifeline.STOP_GRACE_S even mid-tile (a tile in flight is abandoned: its pass runs again).
 """
 from __future__ import annotations
 
 import heapq
 import itertools
-import multiprocessing as mp
 import os
 import threading
+import time
 import traceback
 from concurrent.futures import Future
 from multiprocessing.connection import wait
 
+from . import lifeline
 from .fairshare import FairShare
 from .task import SceneCache, TileTask, run_tile_task
 
@@ -90,7 +93,8 @@ class LocalPool:
         self._ship_once = ship_scenes_once
         self._nice = nice
         self._share = FairShare()
-        self._ctx = mp.get_context("spawn")  # no fork of a threaded server process
+        # Spawned (no fork of a threaded server process), and dying with this process.
+        self._ctx = lifeline.context()
         self._max_attempts = max_attempts
         self._lock = threading.Lock()
         self._queue: list = []
@@ -124,23 +128,22 @@ class LocalPool:
         self._wake()
         return future
 
-    def shutdown(self) -> None:
+    def shutdown(self, grace_s: float = lifeline.STOP_GRACE_S) -> None:
+        """Cancel what is queued, ask every worker to stop, and kill those still busy after
+        grace_s (a long tile is abandoned, never waited for)."""
         with self._lock:
             self._closed = True
             queued, self._queue = self._queue, []
         for _, future, _, _ in queued:
             future.cancel()
         self._wake()
-        self._thread.join(timeout=10)
+        self._thread.join(timeout=grace_s)
         for w in self._workers:
             try:
                 w.conn.send(None)
             except OSError:
                 pass
-        for w in self._workers:
-            w.process.join(timeout=2)
-            if w.process.is_alive():
-                w.process.kill()
+        lifeline.stop_processes([w.process for w in self._workers], grace_s)
 
     # --- supervisor --------------------------------------------------------------------------
     def _wake(self) -> None:
