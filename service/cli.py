@@ -136,10 +136,22 @@ def cmd_serve(args) -> None:
     from service.api.app import create_app
     from service.config import Settings
 
+    from service.jobs.store import Store, StoreDamaged
+
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers,
                                  data_dir=args.data_dir, scheduler=args.scheduler)
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
-                log_level=args.log_level)
+    try:  # a damaged database: one clear message and exit 2, not a traceback per restart
+        Store(settings.data_dir).close()
+    except StoreDamaged as err:
+        print(f"paintfarm serve: cannot start: {err}", file=sys.stderr)
+        sys.exit(2)
+    # SIGTERM/SIGINT: uvicorn stops accepting, gives open connections (event streams)
+    # stop_connections_s, then the app's lifespan stops jobs and pools (settings.stop_deadline_s).
+    try:
+        uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
+                    log_level=args.log_level, timeout_graceful_shutdown=settings.stop_connections_s)
+    except KeyboardInterrupt:  # uvicorn raises the SIGINT it stopped on again: stopped cleanly
+        pass
 
 
 def cmd_submit(args) -> None:

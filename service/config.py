@@ -71,6 +71,15 @@ class Settings(BaseModel):
     #: Denoised previews kept (one per job, film version and exposure; GET /jobs/{id}/denoised.png).
     denoise_cache_images: int = Field(64, ge=1)
 
+    # Stopping (SIGTERM/SIGINT: systemd, docker stop, Kubernetes). deploy/ gives the service
+    # more than their sum before it is killed hard (TimeoutStopSec, stop_grace_period).
+    #: Seconds open HTTP connections (event streams) get to finish before they are closed.
+    stop_connections_s: float = Field(0.3, ge=0)
+    #: Seconds jobs, batches and pools get to stop once the connections are closed: running
+    #: jobs keep what they landed (as for a restart), compiles and tiles in flight are
+    #: abandoned. With stop_connections_s, the service exits within 2 s of the signal.
+    stop_deadline_s: float = Field(1.2, gt=0)
+
     # Batches (service/course/submissions.py, service/course/batches.py): caps on what one upload may hold.
     #: Upload size of POST /batches (a zip of submissions); other bodies keep max_body_bytes.
     batch_max_upload_bytes: int = 256 << 20

@@ -5,6 +5,7 @@ render_tile (one rectangle x sample range), Film (accumulate, estimate error), w
 closest_hits (cast single rays).
 """
 from .compile import CompiledScene, Features, compile_scene
+from .durable import check_file, sha256_file, write_bytes_durably, write_durably
 from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
 from .rays import closest_hits
@@ -13,7 +14,7 @@ from .scene import (DEFAULT_SCENE, Scene, SceneError, builtin_scenes, error_path
                     scene_path)
 from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile_grid, warm_up
 
-__all__ = ["DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
+__all__ = ["check_file", "sha256_file", "write_bytes_durably", "write_durably", "DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
            "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
            "render_tile", "tile_grid", "warm_up", "Replay", "replay",

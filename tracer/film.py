@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from . import constants as C
+from .durable import write_durably
 from .tiles import Rect, TileResult, TileState
 
 
@@ -116,17 +117,19 @@ class Film:
         return self.estimated_errors(independent_samples)[0]
 
     # --- persistence -------------------------------------------------------------------------
-    def save(self, path: str | Path) -> None:
-        path = Path(path)
-        tmp = path.with_suffix(".tmp.npz")
+    def save(self, path: str | Path) -> str:
+        """Write the film atomically and durably (tracer.durable); its file's SHA-256."""
         s = self.state
-        np.savez(tmp, sum_a=s.sum_a, sum_b=s.sum_b, sum_sq=s.sum_sq, count=s.count,
-                 counters=np.array([self.width, self.height, self.rays, self.invalid, self.spp_done,
-                                   self.passes_done]),
-                 invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3),
-                 taken=self.taken, ray_cost=self.ray_cost,
-                 **({} if self.plan is None else {"plan": self.plan}))
-        tmp.replace(path)
+
+        def write(tmp: Path) -> None:
+            np.savez(tmp, sum_a=s.sum_a, sum_b=s.sum_b, sum_sq=s.sum_sq, count=s.count,
+                     counters=np.array([self.width, self.height, self.rays, self.invalid,
+                                        self.spp_done, self.passes_done]),
+                     invalid_samples=np.array(self.invalid_samples, dtype=np.int64).reshape(-1, 3),
+                     taken=self.taken, ray_cost=self.ray_cost,
+                     **({} if self.plan is None else {"plan": self.plan}))
+
+        return write_durably(path, write)
 
     @classmethod
     def load(cls, path: str | Path) -> "Film":

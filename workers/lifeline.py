@@ -75,6 +75,24 @@ def stop_processes(processes, grace_s: float) -> None:
             pass
 
 
+class _Arm:
+    """Pickled first in a LifelineProcess: unpickling it in the child calls die_with_parent
+    before the rest (the target's module: numba, seconds of imports on a loaded machine) is
+    even imported, so a parent killed during those seconds takes the child with it too."""
+
+    def __init__(self, parent_pid: int):
+        self.parent_pid = parent_pid
+
+    def __reduce__(self):
+        return die_with_parent, (self.parent_pid,)
+
+
+def _rebuild(_armed, cls, state: dict):
+    process = cls.__new__(cls)
+    process.__dict__.update(state)
+    return process
+
+
 class LifelineProcess(mpc.SpawnProcess):
     """A spawned process that dies with its parent (see the module's docstring)."""
 
@@ -85,9 +103,8 @@ class LifelineProcess(mpc.SpawnProcess):
     def start(self) -> None:
         _spawner().call(super().start)
 
-    def run(self) -> None:
-        die_with_parent(self._lifeline_parent)
-        super().run()
+    def __reduce__(self):
+        return _rebuild, (_Arm(self._lifeline_parent), type(self), self.__dict__)
 
 
 class LifelineContext(mpc.SpawnContext):

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import time
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -21,6 +22,8 @@ from service.auth.quotas import RateLimiter
 from service.api.routes import batches, denoised, events, health, images, jobs, ui
 from service.api.scene_schema import openapi_components
 from service.jobs.store import Store
+from workers import LocalPool
+from workers.lifeline import STOP_GRACE_S as LOCAL_STOP_GRACE_S
 
 log = logging.getLogger("paintfarm")
 
@@ -29,7 +32,6 @@ def make_backend(settings: Settings):
     if settings.scheduler:
         from workers.dask import DaskPool
         return DaskPool(settings.scheduler)
-    from workers import LocalPool
     return LocalPool(settings.workers, nice=settings.worker_nice)
 
 
@@ -70,16 +72,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         "reach port %d can submit, cancel and delete jobs. Create one with "
                         "`paintfarm token add NAME --role staff --data-dir %s`.",
                         settings.host, settings.port, settings.data_dir)
+        store = Store(settings.data_dir)  # first: a damaged database stops the start here
         backend = make_backend(settings)
-        store = Store(settings.data_dir)
         app.state.manager = JobManager(settings, backend, store)
         app.state.batches = BatchManager(settings, app.state.manager, store)
         try:
             yield
         finally:
-            app.state.batches.shutdown()
-            app.state.manager.shutdown()
-            backend.shutdown()
+            # One deadline for all of it (SIGTERM: stop_connections_s went on open streams).
+            deadline = time.monotonic() + settings.stop_deadline_s
+
+            def left() -> float:
+                return max(0.0, deadline - time.monotonic())
+
+            app.state.batches.shutdown(left() / 3)
+            app.state.manager.shutdown(left() * 0.6)
+            if isinstance(backend, LocalPool):
+                backend.shutdown(min(left(), LOCAL_STOP_GRACE_S))
+            else:
+                backend.shutdown()
             store.close()
 
     app = FastAPI(title="paintfarm", version="0.1.0", lifespan=lifespan,

@@ -449,9 +449,10 @@ class BatchManager:
             self._changed(batch)
         return batch
 
-    def shutdown(self) -> None:
+    def shutdown(self, timeout_s: float | None = None) -> None:
+        """Stop watching within timeout_s (settings.stop_deadline_s): what was written stays."""
         self._stopping.set()
-        self._watcher.join(timeout=5)
+        self._watcher.join(timeout=self.settings.stop_deadline_s if timeout_s is None else timeout_s)
 
     def wait(self, batch_id: str, timeout: float | None = None, on_change=None) -> Batch:
         """Block until the batch is finished (for the CLI); on_change(batch) after each change."""

@@ -3,11 +3,16 @@
 A job renders in passes of growing spp (a 1-spp first pass, so a preview shows fast). Each pass is
 split into tiles that continue the film's running sums, so the image is the same bit for bit
 however it was split, retried or resumed. After every pass the film and the job record are
-persisted: a killed service resumes each unfinished job from its last pass.
+persisted (durably, with the film's checksum in the record): a killed service resumes each
+unfinished job from its last pass. On start every record's film is checked against its checksum;
+a finished job whose film is damaged or gone renders again with the same passes (the image is a
+function of the scene and seed: the same bits), or fails with the reason when its scene cannot
+be had again (service.jobs.recovery).
 """
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 import threading
 import time
@@ -25,7 +30,10 @@ from workers.passes import run_passes
 
 from service.config import Settings
 from service.jobs.records import ACTIVE, FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
+from service.jobs import recovery
 from service.jobs.store import Store
+
+log = logging.getLogger("paintfarm")
 
 __all__ = ["ACTIVE", "FINISHED", "Job", "JobConflict", "JobManager", "JobNotFound", "JobStatus",
            "StopReason", "eta_seconds"]
@@ -116,33 +124,36 @@ class JobManager:
                 pass
 
     def _restore(self, record: JobRecord) -> None:
-        """Bring back a persisted job; an unfinished one resumes from its last persisted pass. A
-        job whose files cannot be read fails alone: the service still starts."""
+        """Bring back a persisted job; an unfinished one resumes from its last persisted pass,
+        a finished one whose film is damaged renders again (service.jobs.recovery). A job whose
+        files cannot be read fails alone: the service still starts."""
+        scene_error = None
         try:
             scene_dir = record.scene_dir
-            job = Job(record, parse_scene(record.scene, base_dir=Path(scene_dir))
-                      if scene_dir else Scene.model_validate(record.scene))
+            scene = (parse_scene(record.scene, base_dir=Path(scene_dir)) if scene_dir
+                     else Scene.model_validate(record.scene))
         except Exception as err:
-            record.status, record.stop_reason = JobStatus.failed, StopReason.failed
-            record.error = f"cannot restore the job's scene: {err}"
-            job = Job(record, Scene())
+            scene, scene_error = Scene(), f"cannot restore the job's scene: {err}"
+        job = Job(record, scene)
         if record.status in ACTIVE:
             record.status = JobStatus.queued
-        path = self.store.film_path(job.id)
-        if path.exists():
-            try:
-                job.film = Film.load(path)
-                # The film is written before the record: where they differ, the film is right.
-                record.spp_done, record.passes_done = job.film.spp_done, job.film.passes_done
-            except Exception as err:
-                job.film = None
-                if record.status == JobStatus.queued:
-                    # Start over rather than continue from sums that cannot be read.
-                    record.spp_done = record.passes_done = 0
-                    record.convergence, record.elapsed_s = [], 0.0
-                    record.warnings = [*record.warnings, f"film unreadable ({err}); "
-                                       "rendering again from the first pass"]
+        film, problem = recovery.check_film(record, self.store.film_path(job.id),
+                                            None if scene_error else scene)
+        job.film = film
+        if film is not None and film.passes_done > record.passes_done:
+            # The film is written before the record: where the film is a pass ahead, it is right.
+            record.spp_done, record.passes_done = film.spp_done, film.passes_done
+        if problem is None:
+            if scene_error and not (record.status == JobStatus.done and film is not None):
+                self._fail_restored(record, scene_error)
+        else:
+            scene_error = scene_error or recovery.scene_files_problem(record)
+            recovery.repair(record, problem, scene_error, self.store.film_path(job.id), log)
         self._jobs[job.id] = job
+
+    @staticmethod
+    def _fail_restored(record: JobRecord, error: str) -> None:
+        record.status, record.stop_reason, record.error = JobStatus.failed, StopReason.failed, error
 
     # --- API ------------------------------------------------------------------------------------
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
@@ -164,7 +175,8 @@ class JobManager:
             priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
             target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self._schedule(spp)),
-            warnings=warnings, scene_dir=scene_dir)
+            warnings=warnings, scene_dir=scene_dir,
+            scene_files=recovery.scene_checksums(scene_dir) if scene_dir else {})
         job_id = record.id
         job = Job(record, scene)
         with self._lock:
@@ -279,15 +291,29 @@ class JobManager:
                     job.waiters.remove(waiter)
         return job.version
 
-    def shutdown(self) -> None:
+    def shutdown(self, deadline_s: float | None = None) -> None:
+        """Stop within deadline_s (settings.stop_deadline_s): no job starts, running ones stop
+        after what they landed (each pass is on disk already; the records are saved once more
+        under each job's lock, so a pass landing now is kept whole), and compiles are
+        abandoned. Unfinished jobs stay queued for the next start."""
+        deadline = time.monotonic() + (self.settings.stop_deadline_s if deadline_s is None
+                                       else deadline_s)
         self._stopping.set()
         self._wake.set()
-        for job in self.list():
-            if job.status == JobStatus.running:
-                job.cancel.set()
+        running = [job for job in self.list() if job.status == JobStatus.running]
+        for job in running:
+            job.cancel.set()
+        self.compiler.shutdown()  # a job waiting on a compile gets an error and stays queued
         for t in list(self._threads.values()):
-            t.join(timeout=10)
-        self.compiler.shutdown()
+            t.join(timeout=max(0.0, deadline - time.monotonic()))
+        for job in running:
+            if job.lock.acquire(timeout=max(0.0, deadline - time.monotonic())):
+                try:
+                    self.store.save(job.record)
+                except Exception:  # the store is going away: the last landed pass is saved
+                    pass
+                finally:
+                    job.lock.release()
 
     # --- scheduling -------------------------------------------------------------------------------
     def _schedule(self, spp: int) -> list[int]:
@@ -366,6 +392,12 @@ class JobManager:
         opened = [rec.passes_done]
 
         def next_pass_spp(done: int) -> int:
+            if rec.replay_spp:  # rendering a lost film again: its passes exactly
+                i = opened[0]
+                if i >= len(rec.replay_spp):
+                    return 0
+                opened[0] += 1
+                return rec.replay_spp[i] - (rec.replay_spp[i - 1] if i else 0)
             if done >= rec.spp_target:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
@@ -374,6 +406,12 @@ class JobManager:
 
         def land(results, n: int, seconds: float) -> bool:
             self._land_pass(job, results, n, seconds)
+            if rec.replay_spp:
+                if rec.passes_done < len(rec.replay_spp):
+                    return False
+                reason, rec.replay_spp, rec.replay_stop = rec.replay_stop or StopReason.spp, [], None
+                self._finish(job, JobStatus.done, reason)
+                return True
             reason = self._stop_rule(rec)
             if reason:
                 self._finish(job, JobStatus.done, reason)
@@ -408,7 +446,7 @@ class JobManager:
                 core_seconds += r.seconds
             film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
-            film.save(self.store.film_path(job.id))
+            rec.film_sha256 = film.save(self.store.film_path(job.id))
             job.film_version += 1
             rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
             rec.spp_mean = film.mean_spp

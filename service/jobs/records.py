@@ -98,6 +98,18 @@ class JobRecord(BaseModel):
 
     #: When the current image landed (the image's Last-Modified).
     image_at: float | None = None
+    #: SHA-256 of the film file (jobs/<id>/film.npz) as last written: a restart checks the file
+    #: against it (tracer.durable). None before the first pass, or for a record from before.
+    film_sha256: str | None = None
+    #: SHA-256 of each file in scene_dir (by its path there) when the job was made: a job that
+    #: must render again refuses a scene whose files changed (it would not be the same image).
+    scene_files: dict[str, str] = {}
+    #: Set while a finished job renders again because its film was lost: the spp after each of
+    #: its passes then (its convergence curve), replayed exactly, so the image is the same bits
+    #: whatever time limit or adaptive allocation shaped those passes; replay_stop is the stop
+    #: reason it had.
+    replay_spp: list[int] = []
+    replay_stop: StopReason | None = None
     #: The folder the scene's mesh files resolve in (a batch submission's), so a restart can
     #: load them again; None for a scene posted as JSON (inline meshes only).
     scene_dir: str | None = None

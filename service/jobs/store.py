@@ -1,8 +1,9 @@
 """Persistence: SQLite for job records, files for films. The only module with SQL.
 
 A job record (service.jobs.records.JobRecord) is stored as its JSON keyed by id (plus the columns
-the list filters on); the film of a job is jobs/<id>/film.npz, written atomically after every
-pass. A batch record is a JSON document too; a batch's submissions and output files live
+the list filters on); the film of a job is jobs/<id>/film.npz, written atomically and durably
+after every pass, its checksum in the record (service.jobs.recovery checks it at start). A
+database that cannot be read stops the start with StoreDamaged, which names the file. A batch record is a JSON document too; a batch's submissions and output files live
 under batches/<id>/.
 """
 from __future__ import annotations
@@ -33,16 +34,38 @@ CREATE TABLE IF NOT EXISTS batches (
 """
 
 
+#: The database file's name in the data folder.
+DB_NAME = "paintfarm.sqlite3"
+
+
+class StoreDamaged(RuntimeError):
+    """The SQLite file cannot be read: the message names it and says what to do."""
+
+
 class Store:
     def __init__(self, data_dir: Path):
         self.root = Path(data_dir)
         (self.root / "jobs").mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.root / "paintfarm.sqlite3", check_same_thread=False,
-                                   isolation_level=None)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(SCHEMA)
+        path = self.root / DB_NAME
+        try:
+            self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            # FULL: a committed record survives a power cut, not only a crash of the service (its
+            # film, written before it, is fsynced too: tracer.durable).
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(SCHEMA)
+            check = self._db.execute("PRAGMA quick_check").fetchone()[0]
+            if check != "ok":
+                raise sqlite3.DatabaseError(check)
+            self._db.execute("SELECT id, record FROM jobs").fetchall()  # every page of the tables
+            self._db.execute("SELECT id, record FROM batches").fetchall()
+        except sqlite3.DatabaseError as err:
+            raise StoreDamaged(
+                f"{path}: the job database is damaged ({err}). Stop paintfarm, move the file "
+                f"aside (with any {DB_NAME}-wal and -shm beside it; `sqlite3 FILE .recover` may "
+                f"save its records) or restore it from a backup, then start again: without it a "
+                f"new, empty database is made; the job files under {self.root / 'jobs'} stay.") from None
 
     def job_dir(self, job_id: str) -> Path:
         return self.root / "jobs" / job_id
