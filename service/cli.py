@@ -58,6 +58,8 @@ def cmd_render(args) -> None:
         return
     for w in compiled.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    from service.course.batch_cli import stop_on_sigterm
+    stop_on_sigterm()
     pool = LocalPool(_workers(args.workers))
     schedule = pass_schedule(compiled.spp)
     independent = scene.render.independent_samples

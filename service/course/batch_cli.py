@@ -34,6 +34,17 @@ def _options(args):
         _fail([f"--{line.replace('_', '-')}" for line in validation_lines(err.errors())])
 
 
+def stop_on_sigterm() -> None:
+    """SIGTERM ends the command as Ctrl-C does: the `finally` blocks stop the pools and remove
+    the temporary state (the processes would die with this one anyway: workers.lifeline)."""
+    import signal
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
+
+
 def _fail(lines: list[str]):
     print("paintfarm batch: cannot run the batch:", file=sys.stderr)
     for line in lines:
@@ -77,6 +88,7 @@ def cmd_batch(args) -> None:
         _fail([f"--reference: {args.reference} is not a file"])
     if not source.exists():
         _fail([f"SUBMISSIONS: {source} does not exist"])
+    stop_on_sigterm()
     state = Path(tempfile.mkdtemp(prefix="paintfarm-batch-"))
     settings = Settings.from_env(data_dir=state, workers=args.workers, prewarm=False)
     pool = LocalPool(settings.workers, nice=settings.worker_nice)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import shutil
 import threading
 import time
@@ -26,7 +27,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from tracer import SceneError, compile_scene, parse_scene
+from tracer import SceneError, check_file, compile_scene, parse_scene, sha256_file
 
 from service.course import grading
 
@@ -37,6 +38,8 @@ from service.jobs.limits import scene_errors, scene_limits
 from service.course.report import SubmissionRow
 from service.jobs.store import Store
 from service.course.submissions import BatchInputError, Submission, read_submissions
+
+log = logging.getLogger("paintfarm")
 from service.jobs.views import job_view
 
 #: How often the watcher looks at a batch's jobs.
@@ -104,6 +107,9 @@ class BatchRecord(BaseModel):
     canceled: bool = False
     out_dir: str
     input_dir: str
+    #: SHA-256 of every output file as written, by its path in out_dir: a restart checks them
+    #: and writes again what is damaged or missing (BatchManager._check_files).
+    files: dict[str, str] = {}
 
 
 @dataclass
@@ -506,9 +512,45 @@ class BatchManager:
     def _write_report(self, batch: Batch) -> None:
         rec = batch.record
         self._ensure_thumbnails(batch)
-        report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
-                            options=self.options_view(batch))
+        written = report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
+                                      options=self.options_view(batch))
+        self._keep_checksums(batch, written)
         batch.report_version = batch.version
+        self._persist(batch)
+
+    @staticmethod
+    def _keep_checksums(batch: Batch, paths: list[Path]) -> None:
+        out = Path(batch.record.out_dir)
+        for path in paths:
+            batch.record.files[path.relative_to(out).as_posix()] = sha256_file(path)
+
+    def _check_files(self, batch: Batch) -> None:
+        """At start: every output file the record kept a checksum of, checked. A student's damaged
+        or missing file is logged and the student's files written again (from the job's film,
+        or once its job renders again); damaged report files are written again now."""
+        rec = batch.record
+        out = Path(rec.out_dir)
+        bad_students, bad_report = set(), []
+        for name, digest in rec.files.items():
+            why = check_file(out / name, digest)
+            if why is None:
+                continue
+            log.error("batch %s: %s is %s; writing it again", rec.id, out / name, why)
+            if "/" in name:
+                bad_students.add(name.split("/", 1)[0])
+            else:
+                bad_report.append(name)
+        for row in rec.rows:
+            if report.student_dirname(row.student) in bad_students and row.student in rec.written:
+                rec.written.remove(row.student)
+                if row.job_id is None:  # invalid: nothing to render, its results.json now
+                    self._write_row(batch, row, None, None)
+                elif rec.status == "done":
+                    rec.status = "running"  # the watcher writes it once its job has an image
+        if bad_report and rec.status in ("done", "canceled"):
+            self._write_report(batch)
+        if bad_students or bad_report:
+            self._persist(batch)
 
     def options_view(self, batch: Batch) -> dict:
         o = batch.record.options.model_dump()
@@ -532,9 +574,11 @@ class BatchManager:
         with_ref = rec.reference is not None
         row = report.score(report.apply_grade(row, grade), with_reference=with_ref,
                            pass_flip=rec.options.pass_flip)
-        report.write_submission(Path(rec.out_dir) / report.student_dirname(row.student), row,
-                                image, scene, grade, with_reference=with_ref,
-                                pass_flip=rec.options.pass_flip)
+        folder = report.student_dirname(row.student)
+        written = report.write_submission(Path(rec.out_dir) / folder, row, image, scene, grade,
+                                          with_reference=with_ref, pass_flip=rec.options.pass_flip)
+        rec.files = {k: v for k, v in rec.files.items() if not k.startswith(folder + "/")}
+        self._keep_checksums(batch, written)
         batch.replace_row(row)
         batch.thumbs[row.student] = thumbnail(image) if image is not None else None
         if row.student not in rec.written:
@@ -654,6 +698,7 @@ class BatchManager:
             return  # unreadable record: nothing to resume (its files stay on disk)
         batch = Batch(record)
         self._batches[record.id] = batch
+        self._check_files(batch)
         if record.status in ("done", "canceled"):
             return
         for row in record.rows:

@@ -20,7 +20,7 @@ from pydantic import BaseModel, field_validator
 
 from service.config import MAX_DIRNAME_BYTES
 from service.course.grading import Grade
-from tracer import write_image
+from tracer import write_bytes_durably, write_durably, write_image
 
 #: Every status a row can have, finished ones first (the order of counts and of the page's tally).
 STATUSES = ("done", "invalid", "failed", "canceled", "queued", "running")
@@ -217,7 +217,9 @@ def student_dirname(student: str) -> str:
 
 def _write_text(path: Path, text: str) -> None:
     # A lone surrogate (an undecodable zip name) is written as its \\udcXX escape, not a crash.
-    path.write_text(text, encoding="utf-8", errors="backslashreplace")
+    # Every output file is written atomically and durably (tracer.durable): a crash leaves the
+    # old file or the new one; the batch keeps each one's checksum (BatchRecord.files).
+    write_bytes_durably(path, text.encode("utf-8", errors="backslashreplace"))
 
 
 def _json(data: Any) -> str:
@@ -244,15 +246,15 @@ def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarra
     written = []
     if image is not None:
         for name in ("image.png", "image.exr"):
-            write_image(directory / name, image)
+            write_durably(directory / name, lambda tmp: write_image(tmp, image))
             written.append(directory / name)
     if scene is not None:
         _write_text(directory / "scene.json", _json(scene))
         written.append(directory / "scene.json")
     if grade is not None:
         from PIL import Image  # the error map is display-referred already: no sRGB transfer
-        Image.fromarray(np.ascontiguousarray(grade.flip_map, dtype=np.uint8), "RGB").save(
-            directory / "flip.png")
+        picture = Image.fromarray(np.ascontiguousarray(grade.flip_map, dtype=np.uint8), "RGB")
+        write_durably(directory / "flip.png", lambda tmp: picture.save(tmp, format="PNG"))
         written.append(directory / "flip.png")
     results = results_json(row, with_reference=grade is not None if with_reference is None
                            else with_reference, pass_flip=pass_flip)
@@ -295,10 +297,13 @@ def csv_record(row: SubmissionRow) -> list[str]:
 def write_csv(path: str | Path, rows: Iterable[SubmissionRow]) -> None:
     """report.csv: UTF-8 with a byte-order mark (so that Excel reads Unicode ids right),
     RFC 4180 quoting, one line per submission."""
-    with open(path, "w", encoding="utf-8-sig", errors="backslashreplace", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(CSV_COLUMNS)
-        writer.writerows(csv_record(row) for row in rows)
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="utf-8-sig", errors="backslashreplace", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(CSV_COLUMNS)
+            writer.writerows(csv_record(row) for row in rows)
+
+    write_durably(path, write)
 
 
 def read_csv(path: str | Path) -> list[dict[str, str]]:
@@ -340,7 +345,8 @@ def write_report(out_dir: str | Path, rows: list[SubmissionRow],
                 flip_maps[row.student] = np.asarray(picture.convert("RGB"))
     write_csv(paths[0], rows)
     _write_text(paths[1], _json(report_data(rows, title=title, options=options)))
-    contact_sheet(rows, thumbnails, title=title).save(paths[2])
+    sheet = contact_sheet(rows, thumbnails, title=title)
+    write_durably(paths[2], lambda tmp: sheet.save(tmp, format="PNG"))
     _write_text(paths[3], report_html(rows, thumbnails, title=title, options=options,
                                       flip_maps=flip_maps))
     return paths

@@ -1,0 +1,67 @@
+"""Session-wide: the test suite ends with no process of its own left behind.
+
+Every process the session starts (servers, their worker and compile processes, pools the tests
+make in this process, `paintfarm render` and `paintfarm batch` runs) inherits the environment
+variable LEFTOVER_MARKER with a value unique to this session. At the end the session looks for
+live processes whose environment carries it (Linux: /proc/PID/environ), gives them
+LEFTOVER_GRACE_S to go, and fails the run naming those that stayed (then kills them, so one
+failing run does not leave them for the next)."""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+LEFTOVER_MARKER = "PAINTFARM_TEST_SESSION"
+#: Seconds the session's processes get to exit after the last test (a worker that noticed its
+#: parent go exits within workers.lifeline.WATCHDOG_INTERVAL_S; a server stopping, within 2 s).
+LEFTOVER_GRACE_S = 5.0
+
+_TOKEN = f"{os.getpid()}-{uuid.uuid4().hex[:12]}"
+os.environ[LEFTOVER_MARKER] = _TOKEN
+
+
+def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
+    """(pid, command line) of the live processes started by this session, itself left out."""
+    needle = f"{LEFTOVER_MARKER}={token}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if needle not in (entry / "environ").read_bytes().split(b"\0"):
+                continue
+            stat = (entry / "stat").read_text()
+            if stat[stat.rindex(")") + 2] in "ZX":  # a zombie holds nothing; its parent reaps it
+                continue
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+        found.append((int(entry.name), cmd.strip()))
+    return found
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if not sys.platform.startswith("linux"):
+        return
+    deadline = time.monotonic() + LEFTOVER_GRACE_S
+    left = session_processes()
+    while left and time.monotonic() < deadline:
+        time.sleep(0.2)
+        left = session_processes()
+    if not left:
+        return
+    lines = "\n".join(f"  pid {pid}: {cmd[:200]}" for pid, cmd in left)
+    print(f"\ntests/conftest.py: {len(left)} process(es) started by this test session are still "
+          f"running {LEFTOVER_GRACE_S:g} s after it ended (killed now):\n{lines}", file=sys.stderr)
+    for pid, _ in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    session.exitstatus = pytest.ExitCode.TESTS_FAILED
