@@ -34,13 +34,19 @@ def _options(args):
         _fail([f"--{line.replace('_', '-')}" for line in validation_lines(err.errors())])
 
 
+class StopSignal(SystemExit):
+    """SIGTERM arrived: raised in the main thread so the `finally` blocks stop the pools and
+    remove the temporary state; service.cli.main then exits at once with 128 + the signal
+    (the interpreter's own teardown of numba's modules takes seconds)."""
+
+
 def stop_on_sigterm() -> None:
-    """SIGTERM ends the command as Ctrl-C does: the `finally` blocks stop the pools and remove
-    the temporary state (the processes would die with this one anyway: workers.lifeline)."""
+    """SIGTERM ends the command as Ctrl-C does, cleanup included (the processes would die with
+    this one anyway: workers.lifeline)."""
     import signal
 
     def stop(signum, frame):
-        raise SystemExit(128 + signum)
+        raise StopSignal(128 + signum)
 
     signal.signal(signal.SIGTERM, stop)
 
@@ -71,6 +77,7 @@ def cmd_batch(args) -> None:
 
     from tracer import SceneError, load_scene
     from workers import LocalPool
+    from workers.lifeline import STOP_GRACE_S as LOCAL_STOP_GRACE_S
 
     from service.course.batches import BatchManager
     from service.config import Settings
@@ -116,10 +123,11 @@ def cmd_batch(args) -> None:
             batches.wait(batch.id, on_change=show)
         batches.report_files(batch.id)
         print(_summary(counts(batch.record.rows), time.perf_counter() - t0, out))
-    finally:
-        batches.shutdown()
-        jobs.shutdown()
-        pool.shutdown()
+    finally:  # one deadline for all of it, as the service's (settings.stop_deadline_s)
+        deadline = time.monotonic() + settings.stop_deadline_s
+        batches.shutdown(0.1)
+        jobs.shutdown(max(0.0, deadline - time.monotonic()) * 0.6)
+        pool.shutdown(min(max(0.0, deadline - time.monotonic()), LOCAL_STOP_GRACE_S))
         store.close()
         shutil.rmtree(state, ignore_errors=True)
 

@@ -660,10 +660,13 @@ class BatchManager:
                     batch.replace_row(live)
                     changed = True
             if all(r.student in rec.written for r in rec.rows):
+                # The report (and its checksums) on disk before the batch reads `done`: a
+                # service killed in between finds a done batch with its report.
+                self._write_report(batch)
                 rec.status = "canceled" if rec.canceled else "done"
                 rec.finished_at = time.time()
                 self._changed(batch)
-                self._write_report(batch)
+                batch.report_version = batch.version
             elif changed:
                 if rec.status == "queued":
                     rec.status = "running"

@@ -182,6 +182,7 @@ def test_damaged_batch_files_are_written_again_and_a_job_without_its_scene_fails
     out = root / "out"
     ada_image = read_image(out / "ada" / "image.exr")
     report_before = read_csv(out / "report.csv")
+    bo_results = json.loads((out / "bo" / "results.json").read_text())
     server.kill9()
     (out / "ada" / "image.exr").unlink()
     (out / "bo" / "results.json").write_text("{")
@@ -200,7 +201,7 @@ def test_damaged_batch_files_are_written_again_and_a_job_without_its_scene_fails
         assert lena["status"] == "failed" and "cannot render again" in lena["error"], lena
         assert c.get(f"/jobs/{lena_job}/image.png").status_code == 409
     assert np.array_equal(read_image(out / "ada" / "image.exr"), ada_image)
-    assert json.loads((out / "bo" / "results.json").read_text())["student"] == "bo"
+    assert json.loads((out / "bo" / "results.json").read_text()) == bo_results
     assert read_csv(out / "report.csv") == report_before
     log = server.log.read_text(errors="replace")[log_start:]
     assert f"batch {b['id']}: {out / 'ada' / 'image.exr'} is missing" in log, log
