@@ -27,7 +27,8 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from tracer import SceneError, check_file, compile_scene, parse_scene, sha256_file
+from tracer import (SceneError, check_file, compile_scene, parse_scene, sha256_file,
+                    write_durably)
 
 from service.course import grading
 
@@ -326,7 +327,7 @@ class BatchManager:
             except (grading.ReferenceImageError, OSError, ValueError) as err:
                 raise BatchInputError([f"reference: {err}"]) from None
             root.mkdir(parents=True, exist_ok=True)
-            np.save(root / "reference.npy", image)
+            write_durably(root / "reference.npy", lambda tmp: np.save(tmp, image))
             self._references[batch_id] = image
             return Reference(kind="file", path=str(root / "reference.npy"))
         if reference_scene is not None:
