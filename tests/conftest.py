@@ -42,6 +42,11 @@ def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
             cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:  # gone meanwhile, or not ours to read
             continue
+        ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+        if ppid == os.getpid() and "multiprocessing.resource_tracker" in cmd:
+            # The tracker of pools this process ran: it reads a pipe this process holds, so it
+            # ends at end-of-file when the session's process exits (workers.lifeline).
+            continue
         found.append((int(entry.name), cmd.strip()))
     return found
 
