@@ -1,4 +1,7 @@
-"""Job lifecycle: queue, passes of tiles on the backend, progress, stopping rules, cancel, resume.
+"""Job lifecycle: the queue, create / cancel / delete, images, restore at start, clean stop.
+
+What runs a started job (passes, landing, stopping rules) is service.jobs.runner; who hears of
+changes is service.jobs.changes.
 
 A job renders in passes of growing spp (a 1-spp first pass, so a preview shows fast). Each pass is
 split into tiles that continue the film's running sums, so the image is the same bit for bit
@@ -11,12 +14,9 @@ be had again (service.jobs.recovery).
 """
 from __future__ import annotations
 
-import asyncio
 import logging
-import math
 import threading
 import time
-import traceback
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,13 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from tracer import (DEFAULT_SCENE, Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
-                    parse_scene, pass_schedule, tile_grid)
+                    parse_scene, pass_schedule)
 from workers.compiler import KernelCompiler
-from workers.passes import run_passes
 
 from service.config import Settings
-from service.jobs.records import ACTIVE, FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
+from service.jobs.changes import ChangeFeed
+from service.jobs.records import ACTIVE, FINISHED, JobRecord, JobStatus, StopReason
 from service.jobs import recovery
+from service.jobs.runner import JobRunner, eta_seconds
 from service.jobs.store import Store
 
 log = logging.getLogger("paintfarm")
@@ -80,11 +81,6 @@ def _now() -> float:
     return time.time()
 
 
-def _wake(future: asyncio.Future) -> None:
-    if not future.done():
-        future.set_result(None)
-
-
 class JobManager:
     def __init__(self, settings: Settings, backend, store: Store):
         self.settings = settings
@@ -96,10 +92,10 @@ class JobManager:
         self._stopping = threading.Event()
         self._threads: dict[str, threading.Thread] = {}
         self._fairness = 0
-        #: Bumps whenever any job changes, appears or goes (the list-wide event stream's clock).
-        self.version = 0
-        self._listeners: set = set()
-        self._listeners_lock = threading.Lock()
+        #: Who is told of changes: event streams, batches (service.jobs.changes).
+        self.feed = ChangeFeed()
+        #: Renders a started job to its end (service.jobs.runner).
+        self._runner = JobRunner(self)
         #: Compiles each new feature set's kernel in a process of its own, all at once.
         self.compiler = KernelCompiler(nice=settings.worker_nice)
         for record in store.load_all():
@@ -174,7 +170,7 @@ class JobManager:
             id=job_id or uuid.uuid4().hex[:16], name=name or scene.name, owner=owner,
             priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
-            target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self._schedule(spp)),
+            target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self.pass_schedule(spp)),
             warnings=warnings, scene_dir=scene_dir,
             scene_files=recovery.scene_checksums(scene_dir) if scene_dir else {})
         job_id = record.id
@@ -204,7 +200,7 @@ class JobManager:
                 raise JobConflict(f"job {job_id} is already {job.status.value}")
             job.cancel.set()
             if job.status == JobStatus.queued:
-                self._finish(job, JobStatus.canceled, StopReason.canceled)
+                self.finish(job, JobStatus.canceled, StopReason.canceled)
         return job
 
     def delete(self, job_id: str) -> None:
@@ -248,48 +244,21 @@ class JobManager:
         except JobConflict:
             return None
 
+    # --- changes (service.jobs.changes) -------------------------------------------------------
     def add_listener(self, callback) -> None:
-        """Call `callback()` (from whichever thread made the change) whenever any job changes.
-        Callbacks, not a Condition to wait on: an event stream per browser tab must not hold a
-        thread of the request pool while it waits."""
-        with self._listeners_lock:
-            self._listeners.add(callback)
+        self.feed.add_listener(callback)
 
     def remove_listener(self, callback) -> None:
-        with self._listeners_lock:
-            self._listeners.discard(callback)
-
-    def _bump(self) -> None:
-        with self._listeners_lock:
-            self.version += 1
-            listeners = list(self._listeners)
-        for callback in listeners:
-            try:
-                callback()
-            except Exception:  # a watcher's failure must never fail the job that changed
-                pass
+        self.feed.remove_listener(callback)
 
     def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
-        with job.updated:
-            job.updated.wait_for(lambda: job.version != version, timeout=timeout)
-            return job.version
+        return self.feed.wait_for_change(job, version, timeout)
 
     async def changed(self, job: Job, version: int, timeout: float) -> int:
-        """The job's version once it differs from version, or after timeout: without holding a
-        thread, so a hundred event streams cost no more than idle coroutines."""
-        loop = asyncio.get_running_loop()
-        waiter = (loop, loop.create_future())
-        with job.updated:
-            if job.version != version:
-                return job.version
-            job.waiters.append(waiter)
-        try:
-            await asyncio.wait({waiter[1]}, timeout=timeout)
-        finally:
-            with job.updated:
-                if waiter in job.waiters:
-                    job.waiters.remove(waiter)
-        return job.version
+        return await self.feed.changed(job, version, timeout)
+
+    def _bump(self) -> None:
+        self.feed.bump()
 
     def shutdown(self, deadline_s: float | None = None) -> None:
         """Stop within deadline_s (settings.stop_deadline_s): no job starts, running ones stop
@@ -316,7 +285,7 @@ class JobManager:
                     job.lock.release()
 
     # --- scheduling -------------------------------------------------------------------------------
-    def _schedule(self, spp: int) -> list[int]:
+    def pass_schedule(self, spp: int) -> list[int]:
         s = self.settings
         return pass_schedule(spp, s.first_pass_spp, s.pass_growth, s.pass_max_spp)
 
@@ -334,172 +303,30 @@ class JobManager:
                 started = queued[:max(free, 0)]
                 for job in started:
                     job.record.status = JobStatus.running
-                    t = threading.Thread(target=self._run, args=(job,), name=f"job-{job.id}",
+                    t = threading.Thread(target=self._runner.run, args=(job,), name=f"job-{job.id}",
                                          daemon=True)
                     self._threads[job.id] = t
                     t.start()
             for job in started:
-                self._changed(job)  # now running: tell watchers before the kernel compiles
+                self.notify(job)  # now running: tell watchers before the kernel compiles
 
-    def _changed(self, job: Job, persist: bool = False) -> None:
+    def notify(self, job: Job, persist: bool = False) -> None:
         job.record.updated_at = _now()
         if persist:
             self.store.save(job.record)
-        with job.updated:
-            job.version += 1
-            job.updated.notify_all()
-            waiters, job.waiters = job.waiters, []
-        for loop, future in waiters:
-            try:
-                loop.call_soon_threadsafe(_wake, future)
-            except RuntimeError:  # that loop is closed: its stream is gone
-                pass
-        self._bump()
+        self.feed.job_changed(job)
 
-    def _finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
+    def finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
         rec = job.record
         rec.status, rec.stop_reason, rec.error, rec.finished_at = status, reason, error, _now()
-        self._changed(job, persist=True)
+        self.notify(job, persist=True)
 
-    def _next_fairness(self) -> int:
+    @property
+    def stopping(self) -> bool:
+        return self._stopping.is_set()
+
+    def next_fairness(self) -> int:
         with self._lock:
             self._fairness += 1
             return self._fairness
 
-    # --- one job -------------------------------------------------------------------------------
-    def _run(self, job: Job) -> None:
-        rec = job.record
-        try:
-            compiled = compile_scene(job.scene)
-            # Compiled once in a compile process (at once with other jobs' new feature sets);
-            # the workers load it from the disk cache.
-            self.compiler.compile(compiled)
-            if job.film is None:
-                job.film = Film(compiled.width, compiled.height)
-            rec.started_at = rec.started_at or _now()
-            self._changed(job, persist=True)
-            self._render_passes(job, compiled)
-        except Exception as err:  # a job fails alone; the service goes on
-            if not self._stopping.is_set():
-                detail = str(err) or traceback.format_exc(limit=3)
-                self._finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
-
-    def _render_passes(self, job: Job, compiled) -> None:
-        """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
-        rec = job.record
-        schedule = self._schedule(rec.spp_target)
-        job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
-        opened = [rec.passes_done]
-
-        def next_pass_spp(done: int) -> int:
-            if rec.replay_spp:  # rendering a lost film again: its passes exactly
-                i = opened[0]
-                if i >= len(rec.replay_spp):
-                    return 0
-                opened[0] += 1
-                return rec.replay_spp[i] - (rec.replay_spp[i - 1] if i else 0)
-            if done >= rec.spp_target:
-                return 0
-            n = schedule[min(opened[0], len(schedule) - 1)]
-            opened[0] += 1
-            return self._fit_time_limit(rec, min(n, rec.spp_target - done))
-
-        def land(results, n: int, seconds: float) -> bool:
-            self._land_pass(job, results, n, seconds)
-            if rec.replay_spp:
-                if rec.passes_done < len(rec.replay_spp):
-                    return False
-                reason, rec.replay_spp, rec.replay_stop = rec.replay_stop or StopReason.spp, [], None
-                self._finish(job, JobStatus.done, reason)
-                return True
-            reason = self._stop_rule(rec)
-            if reason:
-                self._finish(job, JobStatus.done, reason)
-            return reason is not None
-
-        def progress(done: int, total: int, spp: int) -> None:
-            if (job.tiles_done, job.tiles_total, job.pass_spp) != (done, total, spp):
-                job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
-                self._changed(job)  # wakes event streams only when a tile came back
-
-        canceled = run_passes(
-            self.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
-            job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
-            priority=rec.priority, fairness=self._next_fairness, job_id=job.id,
-            share=rec.owner or "", adaptive=rec.samples_adaptively,
-            independent_samples=job.scene.render.independent_samples)
-        if canceled:
-            if not self._stopping.is_set():
-                self._finish(job, JobStatus.canceled, StopReason.canceled)
-        elif job.status not in FINISHED:
-            self._finish(job, JobStatus.done, StopReason.spp)
-
-    def _land_pass(self, job: Job, results, n: int, seconds: float) -> None:
-        """Put one whole pass into the film, persist film and record, add a convergence point."""
-        rec = job.record
-        independent = job.scene.render.independent_samples
-        with job.lock:
-            film = job.film
-            core_seconds = 0.0
-            for r in results:
-                film.store(r)
-                core_seconds += r.seconds
-            film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
-            self.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
-            rec.film_sha256 = film.save(self.store.film_path(job.id))
-            job.film_version += 1
-            rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
-            rec.spp_mean = film.mean_spp
-            rec.elapsed_s += seconds
-            rec.core_seconds += core_seconds
-            rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
-            rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
-            rec.image_at = _now()
-            rel, rmse = film.estimated_errors(independent)
-            finite = math.isfinite(rel)
-            rec.convergence.append(ConvergencePoint(
-                elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
-                relmse=rel if finite else None, rmse=rmse if finite else None))
-        remaining = self._schedule(rec.spp_target)[rec.passes_done:]
-        rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
-        self._changed(job, persist=True)
-
-    @staticmethod
-    def _fit_time_limit(rec: JobRecord, n: int) -> int:
-        """Shrink the next pass so it ends near the time limit (the image does not depend on how
-        samples are split into passes, so this costs nothing in determinism)."""
-        limit = rec.time_limit_s
-        if not limit or rec.elapsed_s <= 0 or rec.spp_done == 0:
-            return n
-        spp_per_s = rec.spp_done / rec.elapsed_s
-        return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
-
-    @staticmethod
-    def _stop_rule(rec: JobRecord) -> StopReason | None:
-        if rec.spp_done >= rec.spp_target:
-            return StopReason.spp
-        target = rec.target_error
-        last = rec.convergence[-1].relmse if rec.convergence else None
-        if target is not None and last is not None and last <= target:
-            return StopReason.target_error
-        if rec.time_limit_s and rec.elapsed_s >= rec.time_limit_s:
-            return StopReason.time_limit
-        return None
-
-
-def eta_seconds(job: Job) -> float | None:
-    """Time to the first stopping rule, predicted from the convergence curve: samples per second
-    so far, and error falling as 1/spp."""
-    rec = job.record
-    if job.status in FINISHED:
-        return 0.0
-    if rec.spp_done == 0 or rec.elapsed_s <= 0:
-        return None
-    rate = rec.spp_done / rec.elapsed_s
-    etas = [(rec.spp_target - rec.spp_done) / rate]
-    last = rec.convergence[-1].relmse if rec.convergence else None
-    if rec.target_error and last:
-        etas.append(max(0.0, rec.spp_done * (last / rec.target_error - 1.0)) / rate)
-    if rec.time_limit_s:
-        etas.append(max(0.0, rec.time_limit_s - rec.elapsed_s))
-    return min(etas)

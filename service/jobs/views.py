@@ -2,8 +2,6 @@
 the SSE events and a batch's records all show it."""
 from __future__ import annotations
 
-from typing import Any
-
 from pydantic import BaseModel, Field
 
 from service.jobs import denoise

@@ -1,0 +1,167 @@
+"""Rendering one job to its end, and the rules that stop it.
+
+JobRunner.run is the body of a job's thread (the manager starts it): compile the scene's kernel
+in a compile process, then render passes on the shared pool (pipelined: workers.passes), land
+each whole pass in the film, persist film and record, and stop by the first rule that holds:
+spp reached, target error met, time limit spent. The budget rules and the ETA are plain
+functions of the record, so they can be read and tested without a running job.
+"""
+from __future__ import annotations
+
+import math
+import time
+import traceback
+
+from tracer import Film, compile_scene, tile_grid
+from workers.passes import run_passes
+
+from service.jobs.records import FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
+
+
+def _now() -> float:
+    return time.time()
+
+
+class JobRunner:
+    def __init__(self, manager):
+        #: The job manager whose job this runs: its store, backend, compiler, pass schedule and
+        #: change notifications.
+        self.manager = manager
+
+    def run(self, job) -> None:
+        """In the job's own thread: compile, render the passes, stop by the rules."""
+        rec = job.record
+        try:
+            compiled = compile_scene(job.scene)
+            # Compiled once in a compile process (at once with other jobs' new feature sets);
+            # the workers load it from the disk cache.
+            self.manager.compiler.compile(compiled)
+            if job.film is None:
+                job.film = Film(compiled.width, compiled.height)
+            rec.started_at = rec.started_at or _now()
+            self.manager.notify(job, persist=True)
+            self._render_passes(job, compiled)
+        except Exception as err:  # a job fails alone; the service goes on
+            if not self.manager.stopping:
+                detail = str(err) or traceback.format_exc(limit=3)
+                self.manager.finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
+
+    def _render_passes(self, job, compiled) -> None:
+        """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
+        rec = job.record
+        schedule = self.manager.pass_schedule(rec.spp_target)
+        job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
+        opened = [rec.passes_done]
+
+        def next_pass_spp(done: int) -> int:
+            if rec.replay_spp:  # rendering a lost film again: its passes exactly
+                i = opened[0]
+                if i >= len(rec.replay_spp):
+                    return 0
+                opened[0] += 1
+                return rec.replay_spp[i] - (rec.replay_spp[i - 1] if i else 0)
+            if done >= rec.spp_target:
+                return 0
+            n = schedule[min(opened[0], len(schedule) - 1)]
+            opened[0] += 1
+            return fit_time_limit(rec, min(n, rec.spp_target - done))
+
+        def land(results, n: int, seconds: float) -> bool:
+            self._land_pass(job, results, n, seconds)
+            if rec.replay_spp:
+                if rec.passes_done < len(rec.replay_spp):
+                    return False
+                reason, rec.replay_spp, rec.replay_stop = rec.replay_stop or StopReason.spp, [], None
+                self.manager.finish(job, JobStatus.done, reason)
+                return True
+            reason = stop_rule(rec)
+            if reason:
+                self.manager.finish(job, JobStatus.done, reason)
+            return reason is not None
+
+        def progress(done: int, total: int, spp: int) -> None:
+            if (job.tiles_done, job.tiles_total, job.pass_spp) != (done, total, spp):
+                job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
+                self.manager.notify(job)  # wakes event streams only when a tile came back
+
+        canceled = run_passes(
+            self.manager.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
+            job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
+            priority=rec.priority, fairness=self.manager.next_fairness, job_id=job.id,
+            share=rec.owner or "", adaptive=rec.samples_adaptively,
+            independent_samples=job.scene.render.independent_samples)
+        if canceled:
+            if not self.manager.stopping:
+                self.manager.finish(job, JobStatus.canceled, StopReason.canceled)
+        elif job.status not in FINISHED:
+            self.manager.finish(job, JobStatus.done, StopReason.spp)
+
+    def _land_pass(self, job, results, n: int, seconds: float) -> None:
+        """Put one whole pass into the film, persist film and record, add a convergence point."""
+        rec = job.record
+        independent = job.scene.render.independent_samples
+        with job.lock:
+            film = job.film
+            core_seconds = 0.0
+            for r in results:
+                film.store(r)
+                core_seconds += r.seconds
+            film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
+            self.manager.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
+            rec.film_sha256 = film.save(self.manager.store.film_path(job.id))
+            job.film_version += 1
+            rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
+            rec.spp_mean = film.mean_spp
+            rec.elapsed_s += seconds
+            rec.core_seconds += core_seconds
+            rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
+            rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
+            rec.image_at = _now()
+            rel, rmse = film.estimated_errors(independent)
+            finite = math.isfinite(rel)
+            rec.convergence.append(ConvergencePoint(
+                elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
+                relmse=rel if finite else None, rmse=rmse if finite else None))
+        remaining = self.manager.pass_schedule(rec.spp_target)[rec.passes_done:]
+        rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
+        self.manager.notify(job, persist=True)
+
+
+def fit_time_limit(rec: JobRecord, n: int) -> int:
+    """Shrink the next pass so it ends near the time limit (the image does not depend on how
+    samples are split into passes, so this costs nothing in determinism)."""
+    limit = rec.time_limit_s
+    if not limit or rec.elapsed_s <= 0 or rec.spp_done == 0:
+        return n
+    spp_per_s = rec.spp_done / rec.elapsed_s
+    return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
+
+def stop_rule(rec: JobRecord) -> StopReason | None:
+    """Why the job stops now (spp reached, target error met, time limit spent), or None."""
+    if rec.spp_done >= rec.spp_target:
+        return StopReason.spp
+    target = rec.target_error
+    last = rec.convergence[-1].relmse if rec.convergence else None
+    if target is not None and last is not None and last <= target:
+        return StopReason.target_error
+    if rec.time_limit_s and rec.elapsed_s >= rec.time_limit_s:
+        return StopReason.time_limit
+    return None
+
+
+def eta_seconds(job) -> float | None:
+    """Time to the first stopping rule, predicted from the convergence curve: samples per second
+    so far, and error falling as 1/spp."""
+    rec = job.record
+    if job.status in FINISHED:
+        return 0.0
+    if rec.spp_done == 0 or rec.elapsed_s <= 0:
+        return None
+    rate = rec.spp_done / rec.elapsed_s
+    etas = [(rec.spp_target - rec.spp_done) / rate]
+    last = rec.convergence[-1].relmse if rec.convergence else None
+    if rec.target_error and last:
+        etas.append(max(0.0, rec.spp_done * (last / rec.target_error - 1.0)) / rate)
+    if rec.time_limit_s:
+        etas.append(max(0.0, rec.time_limit_s - rec.elapsed_s))
+    return min(etas)
