@@ -54,6 +54,10 @@ def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
 def pytest_sessionfinish(session, exitstatus):
     if not sys.platform.startswith("linux"):
         return
+    if hasattr(session.config, "workerinput"):
+        # A pytest-xdist worker: its siblings carry the same marker and may still run. The
+        # controlling process checks once every worker has gone.
+        return
     deadline = time.monotonic() + LEFTOVER_GRACE_S
     left = session_processes()
     while left and time.monotonic() < deadline:

@@ -10,6 +10,7 @@ source (tracer.cache).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
@@ -74,6 +75,33 @@ def mark_ready(features: Features) -> None:
     if not marker.exists():
         marker.parent.mkdir(parents=True, exist_ok=True)
         marker.touch()
+
+
+#: Feature sets whose tile kernel this process has run (compiled or loaded from the disk cache).
+_warm: set[Features] = set()
+
+
+@contextlib.contextmanager
+def first_run(features: Features):
+    """Around a process's first run of a variant's tile kernel, where Numba compiles it or loads
+    it from the disk cache: one process at a time per variant (a lock file beside it), so
+    processes that need a variant at once (test processes, workers with no compile pool) wait
+    for one compile and load its result instead of each compiling the same code."""
+    if features in _warm or kernel_ready(features):
+        _warm.add(features)
+        yield
+        return
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / f"{variant_name(features)}.lock", "w") as lock:
+        try:
+            import fcntl
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        except ImportError:  # no fcntl (Windows): every process compiles, as before
+            pass
+        yield  # released when the file closes
+    _warm.add(features)
+    mark_ready(features)
 
 
 def _import_variant(features: Features):

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import constants as C
 from .compile import CompiledScene
-from .specialise import mark_ready, tile_kernel
+from .specialise import first_run, mark_ready, tile_kernel
 
 
 @dataclass(frozen=True)
@@ -126,9 +126,10 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         sub = state if r == rect else TileState(*(np.ascontiguousarray(a[ys, xs]) for a in (
             state.sum_a, state.sum_b, state.sum_sq, state.count)))
         records = np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64)
-        part_rays, part_invalid = kernel(scene.fparams, scene.iparams, scene.geometry,
-                                         scene.materials, r.x0, r.y0, r.w, r.h, s, n,
-                                         sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
+        with first_run(scene.features):
+            part_rays, part_invalid = kernel(scene.fparams, scene.iparams, scene.geometry,
+                                             scene.materials, r.x0, r.y0, r.w, r.h, s, n,
+                                             sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
         if sub is not state:
             state.sum_a[ys, xs], state.sum_b[ys, xs] = sub.sum_a, sub.sum_b
             state.sum_sq[ys, xs], state.count[ys, xs] = sub.sum_sq, sub.count

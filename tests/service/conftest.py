@@ -58,7 +58,15 @@ class Server:
         deadline = time.time() + timeout
         while time.time() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited: {self.log.read_text()[-3000:]}")
+                log = self.log.read_text()
+                if "address already in use" in log[-3000:].lower() and not self.cluster:
+                    # Another test process took the port between free_port and the bind
+                    # (test processes run side by side): try another one.
+                    self.port = free_port()
+                    self.url = f"http://127.0.0.1:{self.port}"
+                    self.log = self.data_dir.parent / f"server-{self.port}.log"
+                    return self.start(timeout)
+                raise RuntimeError(f"server exited: {log[-3000:]}")
             try:
                 h = httpx.get(self.url + "/health", timeout=2)
                 if h.status_code == 200 and h.json()["workers"] >= self.workers:
