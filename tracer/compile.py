@@ -12,6 +12,7 @@ import numpy as np
 
 from . import constants as C
 from .bvh import build_bvh
+from .environment import environment_arrays
 from .kernels import codes
 from .meshes import degenerate
 from .scene import Glass, Mesh, Mirror, Plane, Scene, Sphere, Triangle, _rgb
@@ -43,10 +44,13 @@ class Features:
     triangles: bool = False
     bvh: bool = False  # spheres and triangles through a BVH rather than the linear loop
     triangle_lights: bool = False  # lights chosen by power (emissive triangles among them)
+    thin_lens: bool = False  # camera.aperture_radius > 0 (else the pinhole)
+    environment: bool = False  # radiance where rays leave the scene (a sky, sampled in NEE)
 
     def tag(self) -> str:
         names = {"spheres": "s", "planes": "p", "diffuse": "d", "mirror": "m", "glass": "g",
-                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l"}
+                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l",
+                 "thin_lens": "f", "environment": "v"}
         return "".join(c if getattr(self, n) else "_" for n, c in names.items())
 
 
@@ -101,6 +105,9 @@ def _camera(scene: Scene) -> np.ndarray:
     fp[codes.P_CAM_UP:codes.P_CAM_UP + 3] = up * tan_half * r.height / r.width
     fp[codes.P_CAM_FORWARD:codes.P_CAM_FORWARD + 3] = forward
     fp[codes.P_RR_STOP] = r.russian_roulette.stop_probability
+    fp[codes.P_LENS_RIGHT:codes.P_LENS_RIGHT + 3] = right * cam.aperture_radius
+    fp[codes.P_LENS_UP:codes.P_LENS_UP + 3] = up * cam.aperture_radius
+    fp[codes.P_FOCUS] = cam.focus
     return fp
 
 
@@ -140,9 +147,11 @@ def _triangles(scene: Scene, material_index) -> tuple[np.ndarray, np.ndarray, in
     return np.ascontiguousarray(tris[~bad]), mat[~bad], int(bad.sum())
 
 
-def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive):
+def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive, env_power=None):
     """Light tables: object ids, choice cdf and probability (by power: mean emission x emitting
-    area, a triangle emitting from both sides), triangle areas; and each object's light index."""
+    area, a triangle emitting from both sides), triangle areas; and each object's light index.
+    With an environment (env_power not None) the choice tables have one more entry, last: the
+    environment's (tracer.environment says how its power is estimated)."""
     ns = len(sphere_arr)
     sphere_lights = np.array([i for i, m in enumerate(sphere_mat) if emissive[m]], dtype=np.int64)
     tri_lights = np.flatnonzero(emissive[tri_mat]) if len(tri_mat) else np.zeros(0, dtype=np.int64)
@@ -157,16 +166,28 @@ def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive):
     power = np.concatenate([
         emission[sphere_mat[sphere_lights]].mean(axis=1) * 4.0 * math.pi * sphere_arr[sphere_lights, 3] ** 2,
         emission[tri_mat[tri_lights]].mean(axis=1) * 2.0 * tri_area]) if len(lights) else np.zeros(0)
-    if len(lights) and not (np.isfinite(power).all() and power.sum() > 0.0):
-        power = np.ones(len(lights))  # overflowing powers: choose uniformly, still unbiased
-    prob = power / power.sum() if len(lights) else power
+    if env_power is not None:
+        power = np.append(power, env_power)
+    if len(power) and not (np.isfinite(power).all() and power.sum() > 0.0):
+        power = np.ones(len(power))  # overflowing powers: choose uniformly, still unbiased
+    prob = power / power.sum() if len(power) else power
     cdf = np.cumsum(prob)
     if len(cdf):
         cdf[-1] = 1.0
     return lights, sphere_light, tri_light, cdf, prob, area
 
 
-def compile_scene(scene: Scene) -> CompiledScene:
+def _scene_radius(scene: Scene, sphere_arr, tris) -> float:
+    """Radius of the sphere around the bounding box of the bounded objects and the camera."""
+    pts = np.concatenate([np.asarray(scene.camera.position, dtype=np.float64).reshape(1, 3),
+                          sphere_arr[:, :3] - sphere_arr[:, 3:], sphere_arr[:, :3] + sphere_arr[:, 3:],
+                          tris.reshape(-1, 3)])
+    return 0.5 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+
+
+def compile_scene(scene: Scene, sample_environment: bool = True) -> CompiledScene:
+    """The scene's arrays and features. sample_environment=False leaves the environment out of
+    next-event estimation (found by BSDF sampling only): for measurements, not a scene option."""
     r = scene.render
     materials: list = []
     index: dict[int, int] = {}
@@ -199,8 +220,13 @@ def compile_scene(scene: Scene) -> CompiledScene:
                         else codes.FRESNEL_EXACT for m in materials], dtype=np.int64)
     emissive = np.array([bool(e.max() > 0.0) for e in emission], dtype=np.bool_)
 
+    sky = scene.environment
+    env, env_power = environment_arrays(None if sky is None else sky.texels(),
+                                        None if sky is None else sky.rotate,
+                                        _scene_radius(scene, sphere_arr, tris), sample_environment)
     lights, sphere_light, tri_light, light_cdf, light_prob, light_area = _lights(
-        sphere_arr, sphere_mat, tris, tri_mat, emission, emissive)
+        sphere_arr, sphere_mat, tris, tri_mat, emission, emissive,
+        None if sky is None else env_power)
 
     # Spheres and triangles through a BVH once there are enough of them (planes stay outside).
     bounded = len(spheres) + len(tris)
@@ -219,8 +245,9 @@ def compile_scene(scene: Scene) -> CompiledScene:
         spheres=bool(spheres), planes=bool(planes),
         diffuse=codes.MAT_DIFFUSE in present, mirror=codes.MAT_MIRROR in present,
         glass=codes.MAT_GLASS in present, emission=bool(emissive.any()),
-        nee=r.integrator == "nee" and len(lights) > 0 and codes.MAT_DIFFUSE in present,
-        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights)
+        nee=r.integrator == "nee" and (len(lights) > 0 or env_power > 0.0) and codes.MAT_DIFFUSE in present,
+        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights,
+        thin_lens=scene.camera.aperture_radius > 0.0, environment=sky is not None)
 
     ip = np.zeros(codes.N_INT_PARAMS, dtype=np.int64)
     ip[codes.I_WIDTH], ip[codes.I_HEIGHT] = r.width, r.height
@@ -230,6 +257,7 @@ def compile_scene(scene: Scene) -> CompiledScene:
     ip[codes.I_RR_START] = r.russian_roulette.start_depth
     ip[codes.I_MAX_DEPTH] = r.max_depth
     ip[codes.I_SEED_KEY] = np.uint64(seed_key(r.seed)).view(np.int64)
+    ip[codes.I_LENS_DIM] = C.DIM_FIRST_BOUNCE + r.max_depth * C.DIMS_PER_BOUNCE
 
     # Albedos a path can meet again and again: every diffuse surface; mirrors only where two or
     # more objects are mirrors (a convex shape never reflects a ray back onto itself; a mesh's
@@ -243,7 +271,7 @@ def compile_scene(scene: Scene) -> CompiledScene:
     dropped_warning = (f"dropped {dropped} degenerate triangles (zero area or NaN)" if dropped else None)
     fparams = _camera(scene)
     geometry = (sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
-                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh)
+                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh, *env)
     mats = (kinds, albedo, emission, ior, fresnel, emissive)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,

@@ -33,6 +33,15 @@ DIM_LIGHT_U = 4       # light sample, first coordinate
 DIM_LIGHT_V = 5       # (U and V share a dimension pair: the Sobol' sampler stratifies pairs)
 DIM_LIGHT_CHOICE = 6  # which light next-event estimation samples
 
+#: The thin lens's aperture pair (2D): the first dimension after every bounce block a path of
+#: the scene's max_depth can use (DIM_FIRST_BOUNCE + max_depth * DIMS_PER_BOUNCE, even, so the
+#: Sobol' sampler stratifies it as one pair). After them, so the pinhole's dimensions never
+#: shift and no bounce of the same path shares it. (Halton falls back to pseudo-random past its
+#: table, as for deep bounces.) The environment's NEE sample reuses DIM_LIGHT_U/V: a bounce
+#: samples one light, the environment being one of them.
+DIM_LENS_U = 0        # offsets from that first free dimension
+DIM_LENS_V = 1
+
 #: Halton uses one prime base per dimension for this many dimensions (~30 bounces); deeper
 #: dimensions fall back to the pseudo-random sampler, as pbrt's Halton does past its table.
 HALTON_DIMENSIONS = 256
@@ -85,6 +94,29 @@ MAX_FILE_TRIANGLES_ENV = "PAINTFARM_MAX_FILE_TRIANGLES"
 #: ~40 MB; an OBJ of that size ~150 MB).
 MAX_MESH_FILE_BYTES = 256 << 20
 MAX_MESH_FILE_BYTES_ENV = "PAINTFARM_MAX_MESH_FILE_BYTES"
+#: Most texels an environment map may have (width x height). Overridable by the environment
+#: variable named next to it (the error names it; the service's Settings.max_env_texels reads
+#: the same variable). 16M texels (a 8192x2048 map) hold ~0.8 GB per process as float64 texels
+#: and sampling tables (~48 bytes a texel), more than any sky a course needs.
+MAX_ENV_TEXELS = 16 << 20
+MAX_ENV_TEXELS_ENV = "PAINTFARM_MAX_ENV_TEXELS"
+#: Environment map files larger than this are refused before they are decoded.
+MAX_ENV_FILE_BYTES = 512 << 20
+MAX_ENV_FILE_BYTES_ENV = "PAINTFARM_MAX_ENV_FILE_BYTES"
+#: Environment map formats (suffixes) read by OpenImageIO: EXR and HDR hold linear radiance;
+#: the 8-bit formats are sRGB-encoded and decoded to linear.
+ENV_FILE_SUFFIXES = (".exr", ".hdr", ".png", ".jpg", ".jpeg")
+ENV_LINEAR_SUFFIXES = (".exr", ".hdr")
+#: Rec. 709 luminance weights: the environment's sampling density is proportional to them.
+LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
+#: The environment's share of next-event estimation is chosen by power, estimated as
+#: r^2 * integral of L over the sphere (= 4 pi r^2 x mean radiance; the power, in the light
+#: table's units, of a sphere of radius r lit from all sides): r is the radius of the sphere
+#: bounding the bounded objects and the camera, at least this (a scene of planes only).
+ENV_MIN_SCENE_RADIUS = 1e-3
+#: Aperture radius and focus distance are bounded like coordinates (squares stay finite).
+MAX_APERTURE = 1e100
+
 #: Mesh file formats (suffixes) read by trimesh.
 MESH_FILE_SUFFIXES = (".obj", ".ply")
 

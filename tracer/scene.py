@@ -18,6 +18,7 @@ from pydantic import (BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, 
                       ValidationInfo, field_validator, model_validator)
 
 from . import constants as C
+from . import environment as env_files
 from . import meshes
 
 Vec3 = tuple[float, float, float]
@@ -239,13 +240,25 @@ Object = Annotated[Union[Sphere, Plane, Triangle, Mesh], Field(discriminator="ty
 
 
 class Camera(_Strict):
-    """Pinhole camera. Default: the lecture's (origin, looking down -z, up +y, fov 90)."""
+    """Pinhole camera, or a thin lens (Mitsuba's ``thinlens``) when aperture_radius > 0.
+    Default: the lecture's (origin, looking down -z, up +y, fov 90, a pinhole)."""
     position: Vec3 = (0.0, 0.0, 0.0)
     look_at: Vec3 = (0.0, 0.0, -1.0)
     up: Vec3 = (0.0, 1.0, 0.0)
     #: Full horizontal field of view in degrees, in (0, 180).
     fov: float = Field(90.0, gt=0.0, lt=180.0)
+    #: Radius of the lens's aperture (scene units); 0 is the pinhole (everything sharp).
+    aperture_radius: float = Field(0.0, ge=0.0, le=C.MAX_APERTURE)
+    #: Distance of the plane in focus along the view direction; default |look_at - position|.
+    focus_distance: Optional[float] = Field(None, gt=0.0, le=C.MAX_COORDINATE)
     _position = field_validator("position", "look_at")(_check_coordinates)
+
+    @property
+    def focus(self) -> float:
+        """The focus distance, the default filled in."""
+        if self.focus_distance is not None:
+            return self.focus_distance
+        return _norm(tuple(a - b for a, b in zip(self.look_at, self.position)))
 
     @model_validator(mode="after")
     def _basis(self) -> "Camera":
@@ -262,6 +275,49 @@ class Camera(_Strict):
         if _norm((cx, cy, cz)) / (f * u) < C.MIN_CAMERA_SIN:
             raise ValueError("up: must not be parallel to the view direction (look_at - position)")
         return self
+
+
+class Environment(_Strict):
+    """Radiance arriving from infinitely far away where a ray leaves the scene: a constant
+    (Mitsuba's ``constant``) or a latitude-longitude map (Mitsuba's ``envmap``; the mapping is
+    tracer.environment's). Seen by camera rays, mirrors and glass; lights every surface."""
+    #: Constant radiance from every direction.
+    radiance: Optional[Color] = None
+    #: A lat-long map (.exr, .hdr linear; .png, .jpg sRGB-decoded), relative to the scene
+    #: file's (or the submission's) folder.
+    file: Optional[str] = None
+    #: The map's texels are multiplied by this.
+    scale: float = Field(1.0, ge=0.0, le=C.MAX_EMISSION)
+    #: Degrees about X, then Y, then Z (as a mesh transform's rotate): the map's frame in the world.
+    rotate: Vec3 = (0.0, 0.0, 0.0)
+    _texels: np.ndarray = PrivateAttr(default_factory=lambda: np.zeros((1, 1, 3)))
+    _radiance = field_validator("radiance")(_check_emission)
+
+    @model_validator(mode="after")
+    def _load(self, info: ValidationInfo) -> "Environment":
+        if (self.radiance is None) == (self.file is None):
+            raise ValueError("radiance: give either radiance (a constant sky) or file (a map), "
+                             "exactly one")
+        if self.radiance is not None:
+            if self.scale != 1.0 or any(self.rotate):
+                field = "scale" if self.scale != 1.0 else "rotate"
+                raise ValueError(f"{field}: applies to a map (file) only")
+            self._texels = np.asarray(_rgb(self.radiance), dtype=np.float64).reshape(1, 1, 3)
+            return self
+        base_dir = (info.context or {}).get("base_dir")
+        if base_dir is None:
+            raise ValueError("file: environment map files are only allowed in scene files and batch "
+                             "submissions; use radiance")
+        try:
+            texels = env_files.load_env_file(Path(base_dir), self.file)
+        except ValueError as err:
+            raise ValueError(f"file: {err}") from None
+        self._texels = texels * self.scale
+        return self
+
+    def texels(self) -> np.ndarray:
+        """(H, W, 3): linear radiance, scale applied (a constant: one texel)."""
+        return self._texels
 
 
 class Sampler(str, Enum):
@@ -320,6 +376,8 @@ class Scene(_Strict):
     camera: Camera = Camera()
     materials: dict[str, Material] = {}
     objects: list[Object] = []
+    #: Radiance from where rays leave the scene; None: black (nothing comes from outside).
+    environment: Optional[Environment] = None
     render: Render = Render()
 
     @model_validator(mode="after")

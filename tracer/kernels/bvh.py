@@ -34,12 +34,16 @@ def box_hit(bounds, node, o, inv, t_max):
     return t0 <= t1
 
 
+#: The stack's place in geometry: after the BVH's arrays (the environment's follow it).
+STACK_SLOT = 15
+
+
 @kernel
 def with_stack(geometry):
     """geometry with a traversal stack appended: allocated once per kernel call, not per ray
     (with an allocation per ray the 1k-triangle scene of bench/scaling.py traced ~1.3x fewer
     rays/s)."""
-    return geometry + (np.empty(C.BVH_STACK, dtype=np.int64),)
+    return geometry[:STACK_SLOT] + (np.empty(C.BVH_STACK, dtype=np.int64),) + geometry[STACK_SLOT:]
 
 
 @kernel

@@ -37,7 +37,10 @@ P_CAM_RIGHT = 3      # 3 values: right * tan(fov/2)
 P_CAM_UP = 6         # 3 values: up * tan(fov/2) * height/width
 P_CAM_FORWARD = 9    # 3 values
 P_RR_STOP = 12       # fixed roulette stop probability
-N_FLOAT_PARAMS = 13
+P_LENS_RIGHT = 13    # 3 values: the camera's unit right vector * aperture radius (thin lens)
+P_LENS_UP = 16       # 3 values: its unit up vector * aperture radius
+P_FOCUS = 19         # focus distance, along the view direction (the focal plane's)
+N_FLOAT_PARAMS = 20
 
 # Indices into the integer parameter vector
 I_WIDTH = 0
@@ -48,4 +51,5 @@ I_RR_MODE = 4
 I_RR_START = 5
 I_MAX_DEPTH = 6
 I_SEED_KEY = 7       # the scene seed, hashed (int64 bit pattern)
-N_INT_PARAMS = 8
+I_LENS_DIM = 8       # the first sample dimension of the thin lens's aperture pair
+N_INT_PARAMS = 9

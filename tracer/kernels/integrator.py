@@ -12,7 +12,9 @@ Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``)
               triangles[nt, 9] = three vertices; triangle_material[nt]; triangle_light[nt];
               light_cdf[nl], light_probability[nl] (choice by power), light_area[nl];
               bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh);
-              inside the kernels also the BVH traversal stack, appended by with_stack)
+              inside the kernels also the BVH traversal stack, inserted by with_stack;
+              then the environment's arrays, from ENV_FRAME on (kernels/environment.py); with
+              an environment, light_cdf and light_probability have one more entry, last: its)
   materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
 Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
 """
@@ -24,6 +26,9 @@ from .. import constants as C
 from . import codes
 from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
 from .camera import camera_direction
+from .environment import (ENV_CELL_PDF, ENV_COL_CDF, ENV_FRAME, ENV_ROW_CDF, ENV_ROW_COS,
+                          ENV_TEXELS, env_pdf, env_radiance, env_sample)
+from .lens import thin_lens_ray
 from .jit import kernel
 from .bvh import bvh_closest, with_stack
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
@@ -43,6 +48,8 @@ HAS_NEE = True
 HAS_TRIANGLES = True
 HAS_BVH = True
 HAS_TRIANGLE_LIGHTS = True
+HAS_THIN_LENS = True
+HAS_ENVIRONMENT = True
 # --- end features ---
 
 INF = math.inf
@@ -102,7 +109,9 @@ def light_visible(geometry, o, d, leaving, inward, target):
     surface comes before the target if it is nearer, or as near with a lower id (closest_hit
     keeps the lower id on a tie), and it skips the same surfaces as closest_hit. (In the room
     most shadow rays reach the light, so the early stop gains little there; it pays where
-    occluders are many.)"""
+    occluders are many.) A target of -1 is the environment: visible when nothing is hit."""
+    if HAS_ENVIRONMENT and target < 0:
+        return closest_hit(geometry, o, d, leaving, inward)[1] < 0
     if HAS_BVH:
         # The BVH's traversal order decides which hits it meets first; keep its closest hit.
         return closest_hit(geometry, o, d, leaving, inward)[1] == target
@@ -168,7 +177,7 @@ def light_pdf(geometry, p, light_index, dist, cos_light):
     _, _, omc = sphere_cone(p, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
     if omc <= 0.0:
         return 0.0
-    if HAS_TRIANGLE_LIGHTS:
+    if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
         return cone_pdf(omc) * geometry[10][light_index]
     return cone_pdf(omc) / lights.shape[0]
 
@@ -187,10 +196,22 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
     spheres, sphere_material, lights = geometry[0], geometry[1], geometry[5]
     ns = spheres.shape[0]
     nl = lights.shape[0]
-    if HAS_TRIANGLE_LIGHTS:
+    if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
         k = choose_light(geometry[9], u_choice)
     else:
         k = min(int(u_choice * nl), nl - 1)
+    if HAS_ENVIRONMENT and k == nl:
+        # The environment (the light id -1): a direction from the map's distribution.
+        frame = geometry[ENV_FRAME]
+        wi, p_env = env_sample(frame, geometry[ENV_ROW_CDF], geometry[ENV_ROW_COS],
+                               geometry[ENV_COL_CDF], geometry[ENV_CELL_PDF], u1, u2)
+        cos_l = dot(wi, n)
+        p_light = geometry[10][k] * p_env
+        p_bsdf = diffuse_pdf(cos_l, dmode)
+        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf) if p_light > 0.0 else 0.0
+        sky = env_radiance(frame, geometry[ENV_TEXELS], wi[0], wi[1], wi[2])
+        f = scale(albedo, INV_PI * cos_l * weight)
+        return wi, -1, (f[0] * sky[0], f[1] * sky[1], f[2] * sky[2]), cos_l > 0.0 and p_light > 0.0
     s = lights[k]
     if HAS_TRIANGLE_LIGHTS and s >= ns:
         # A point uniform by area on the triangle, its density converted to solid angle.
@@ -266,6 +287,12 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 
                 o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1],
                      fparams[codes.P_CAM_POS + 2])
+                if HAS_THIN_LENS:
+                    lens_dim = iparams[codes.I_LENS_DIM]
+                    o, d = thin_lens_ray(
+                        fparams, o, d,
+                        sample_dim(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_U),
+                        sample_dim(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_V))
                 throughput = (1.0, 1.0, 1.0)
                 radiance = (0.0, 0.0, 0.0)
                 leaving = -1
@@ -292,10 +319,21 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                                 break
                             throughput = scale(throughput, 1.0 / q)
 
-                    # Find the closest surface; a ray that leaves the scene carries nothing.
+                    # Find the closest surface; a ray that leaves the scene carries nothing but
+                    # the environment's radiance, weighted against its light sample.
                     rays += 1
                     t, hit = closest_hit(geometry, o, d, leaving, inward)
                     if hit < 0:
+                        if HAS_ENVIRONMENT:
+                            sky = env_radiance(geometry[ENV_FRAME], geometry[ENV_TEXELS], d[0],
+                                               d[1], d[2])
+                            w_mis = 1.0
+                            if HAS_NEE and bsdf_pdf > 0.0:
+                                p_light = geometry[10][geometry[5].shape[0]] * env_pdf(
+                                    geometry[ENV_FRAME], geometry[ENV_TEXELS],
+                                    geometry[ENV_COL_CDF], geometry[ENV_CELL_PDF], d[0], d[1], d[2])
+                                w_mis = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf + p_light * p_light)
+                            radiance = madd(radiance, mul(throughput, sky), w_mis)
                         break
                     p = madd(o, d, t)
                     if HAS_SPHERES and hit < ns:
