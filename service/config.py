@@ -32,6 +32,10 @@ class Settings(BaseModel):
     #: that send the whole body before reading get the answer; beyond it the connection closes.
     max_drain_bytes: int = 64 << 20
     max_tile_size: int = 1024
+    #: Most texels of a scene's environment map (width x height). The tracer reads the same
+    #: variable, PAINTFARM_MAX_ENV_TEXELS, when it validates a scene (tracer.constants
+    #: MAX_ENV_TEXELS holds the default); the error names it.
+    max_env_texels: int = Field(16 << 20, ge=1)
 
     # Quotas of a student token (staff have none); `paintfarm token add` can set a token's own.
     #: Jobs queued or running at once (429 beyond).

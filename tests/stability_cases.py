@@ -392,3 +392,59 @@ def slow_cases():
     return [lambda: large_sphere(5000), lambda: small_far_sphere(100000),
             lambda: scale_invariance(spp=128, size=64), lambda: giant_sphere_walls(spp=128, size=64),
             lambda: stiff_furnace(spp=64, size=48, rel_tol=0.01)]
+
+
+# Issue 18: the thin lens and the environment ------------------------------------------------------
+LENS_EDGE = {"type": "triangle", "vertices": [[0, -100, -4], [0, 100, -4], [-100, 0, -4]],
+             "material": {"type": "diffuse", "albedo": 0.0, "emission": 1.0}}
+
+
+def _lens_image(spp=16, **camera):
+    f = render(parse_scene({"camera": {"fov": 60, **camera}, "objects": [LENS_EDGE],
+                            "render": {"width": 32, "height": 4, "spp": spp, "integrator": "path"}}))
+    return f.image(), f.invalid
+
+
+def thin_lens_extremes() -> list[Result]:
+    """Apertures of 1e-12 and 1e6, focus distances of 1e-4 and 1e8 (an edge at depth 4)."""
+    pin, _ = _lens_image()
+    out = []
+    for camera, rule, check in [
+            ({"aperture_radius": 1e-12}, "the pinhole's image within 2/spp",
+             lambda img: np.abs(img - pin).max() <= 2 / 16),
+            ({"aperture_radius": 1e6, "focus_distance": 2.0}, "finite, in [0, 1] (all blur)",
+             lambda img: img.max() <= 1.0),
+            ({"aperture_radius": 1e-3, "focus_distance": 1e-4}, "blur radius ~300 px: all near 1/2",
+             lambda img: np.abs(img - 0.5).max() < 0.12),
+            ({"aperture_radius": 1e-2, "focus_distance": 1e8}, "blur 0.07 px: the pinhole's within 0.3",
+             lambda img: np.abs(img - pin).max() < 0.3)]:
+        img, invalid = _lens_image(**camera)
+        ok = bool(np.isfinite(img).all() and img.min() >= 0.0 and invalid == 0 and check(img))
+        out.append(Result(f"thin lens {camera}", rule + ", no invalid samples",
+                          f"mean {img.mean():.4f}, |img - pinhole| max {np.abs(img - pin).max():.3f}, "
+                          f"invalid {invalid}", ok))
+    return out
+
+
+def camera_inside_glass_under_a_sky() -> list[Result]:
+    """A constant sky L seen through a glass sphere (ior 1.5): from outside every sample is L
+    (entering scales radiance by 1/n^2, leaving by n^2); from inside n^2 L (radiance in a medium
+    of index n is n^2 times the outside's). Fresnel splits paths by sampling, not weight, so
+    each sample is exact up to rounding."""
+    glass = {"type": "glass", "ior": 1.5}
+    out = []
+    for name, camera, expected in [("outside", {"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 30}, 1.0),
+                                   ("inside", {"position": [0.2, 0.1, 0], "look_at": [0, 0, -1]}, 2.25)]:
+        f = render(parse_scene({"camera": camera, "environment": {"radiance": [0.5, 1.0, 2.0]},
+                                "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1.0,
+                                             "material": glass}],
+                                "render": {"width": 8, "height": 8, "spp": 8}}))
+        want = expected * np.array([0.5, 1.0, 2.0])
+        err = float(np.abs(f.image() / want - 1.0).max())
+        out.append(Result(f"camera {name} a glass sphere under a constant sky",
+                          f"every pixel {expected:g} L within 1e-9", f"max rel. error {err:.1e}, "
+                          f"invalid {f.invalid}", err < 1e-9 and f.invalid == 0))
+    return out
+
+
+FAST_CASES += [thin_lens_extremes, camera_inside_glass_under_a_sky]

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -61,6 +62,9 @@ def _openapi(app: FastAPI):
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
+    # The tracer validates environment maps against this variable (here and in the workers,
+    # which inherit it): the setting, however it was given, is what they see.
+    os.environ["PAINTFARM_MAX_ENV_TEXELS"] = str(settings.max_env_texels)
     log_redaction.install()
 
     @asynccontextmanager

@@ -20,7 +20,7 @@ from tracer import read_image
 
 #: A small budget so the example course renders in seconds.
 BUDGET = ["--spp", "8", "--size", "48x48", "--workers", "2", "--quiet"]
-VALID = {"ada", "bjørn", "chen", "jo", "lena"}  # lena: a mesh from an OBJ file
+VALID = {"ada", "bjørn", "chen", "jo", "kofi", "lena"}  # lena: a mesh from an OBJ file; kofi: a sky map
 
 
 def paintfarm(*args, check=True, env=None):
@@ -37,10 +37,10 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
     run = paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3")
     assert run.returncode == 0
     last = run.stdout.strip().splitlines()[-1]
-    assert re.fullmatch(rf"batch: 12 submissions: 5 done, 7 invalid, 0 failed, 0 canceled in "
+    assert re.fullmatch(rf"batch: 13 submissions: 6 done, 7 invalid, 0 failed, 0 canceled in "
                         rf"[0-9.]+ s; report in {re.escape(str(out))}", last), last
     report = read_csv(out / "report.csv")
-    assert len(report) == 12
+    assert len(report) == 13
     st = statuses(report)
     assert {k for k, v in st.items() if v == "done"} == VALID
     assert all(v == "invalid" for k, v in st.items() if k not in VALID)
@@ -193,7 +193,7 @@ def test_cli_batch_on_a_server_downloads_the_same_report(server, tmp_path):
     out = tmp_path / "remote"
     run = paintfarm("batch", str(COURSE), "-o", str(out), "--server", server.url, "--spp", "8",
                     "--size", "48x48", "--seed", "3", "--quiet")
-    assert run.stdout.strip().splitlines()[-1].startswith("batch: 12 submissions: 5 done, 7 invalid")
+    assert run.stdout.strip().splitlines()[-1].startswith("batch: 13 submissions: 6 done, 7 invalid")
     assert {r["student"] for r in read_csv(out / "report.csv")} == {
         p.name.removesuffix(".json") for p in COURSE.iterdir()}
     local = tmp_path / "local"
