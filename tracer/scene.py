@@ -284,7 +284,8 @@ class Environment(_Strict):
     #: Constant radiance from every direction.
     radiance: Optional[Color] = None
     #: A lat-long map (.exr, .hdr linear; .png, .jpg sRGB-decoded), relative to the scene
-    #: file's (or the submission's) folder.
+    #: file's (or the submission's) folder; a scene posted as plain JSON may name a built-in
+    #: map (sky.exr).
     file: Optional[str] = None
     #: The map's texels are multiplied by this.
     scale: float = Field(1.0, ge=0.0, le=C.MAX_EMISSION)
@@ -304,10 +305,9 @@ class Environment(_Strict):
                 raise ValueError(f"{field}: applies to a map (file) only")
             self._texels = np.asarray(_rgb(self.radiance), dtype=np.float64).reshape(1, 1, 3)
             return self
-        base_dir = (info.context or {}).get("base_dir")
-        if base_dir is None:
-            raise ValueError("file: environment map files are only allowed in scene files and batch "
-                             "submissions; use radiance")
+        # A scene without a folder (plain JSON posted to the service) may name the built-in maps
+        # (those next to the built-in scenes): the submit page's examples post their scene's text.
+        base_dir = (info.context or {}).get("base_dir") or BUILTIN_SCENES
         try:
             texels = env_files.load_env_file(Path(base_dir), self.file)
         except ValueError as err:

@@ -256,9 +256,11 @@ def test_file_rules_are_the_mesh_files(tmp_path, monkeypatch):
         with pytest.raises(SceneError) as err:
             ground_scene(tmp_path, {"file": name})
         assert err.value.errors[0].startswith(start), err.value.errors
+    # Posted JSON (no folder) may name the built-in maps only.
+    assert parse_scene({"environment": {"file": "sky.exr"}}).environment.texels().shape == (32, 64, 3)
     with pytest.raises(SceneError) as err:
-        parse_scene({"environment": {"file": "sky.exr"}})  # posted JSON: no folder
-    assert "only allowed in scene files and batch submissions" in err.value.errors[0]
+        parse_scene({"environment": {"file": "../scenes/sky.exr"}})
+    assert err.value.errors[0] == "environment.file: '../scenes/sky.exr' leaves the scene's folder"
     monkeypatch.setenv("PAINTFARM_MAX_ENV_TEXELS", "7")
     with pytest.raises(SceneError) as err:
         ground_scene(tmp_path, {"file": "sky.exr"})
@@ -296,3 +298,39 @@ def test_environment_power_takes_part_in_the_light_choice(tmp_path):
     r = 0.5 * np.linalg.norm(np.array([0.5, 3.5, 0.5]) - np.array([-0.5, 1.0, -0.5]))
     p_sphere, p_sky = 4 * math.pi * 0.25 * 4.0, r * r * 4 * math.pi
     assert prob == pytest.approx([p_sphere / (p_sphere + p_sky), p_sky / (p_sphere + p_sky)])
+
+
+def test_the_builtin_sky_scene_uses_both_features():
+    from tracer import load_scene
+    compiled = compile_scene(load_scene("sky_dof.json"))
+    f = compiled.features
+    assert f.environment and f.thin_lens and f.nee and f.glass and f.mirror
+    assert list(compiled.geometry[10]) == [1.0]  # the sky is its only light
+
+
+@pytest.mark.slow
+def test_env_dof_matches_mitsuba():
+    """../shared/scenes/textures_env_dof.json without its textures (tests/data/env_dof: a sky
+    with a sun, rotated; a mirror ball; an OBJ board; a thin lens) against Mitsuba 3.9.1 at
+    64x48: the image mean within 1% in every channel, no 4x4 block off beyond noise."""
+    from pathlib import Path
+
+    from tests.tracer.test_triangle_lights import BLOCK_Z
+    from tracer import load_scene
+    data = Path(__file__).resolve().parents[1] / "data" / "env_dof"
+    ref = np.load(data / "env_dof_64.npy").astype(np.float64)
+    ref_var = np.load(data / "env_dof_64.var.npy").astype(np.float64)
+    sc = load_scene(data / "env_dof.json")
+    sc = sc.model_copy(update={"render": sc.render.model_copy(update={"sampler": "random"})})
+    film = render(sc)
+    img, var = film.image(), film.variance_of_mean(True)
+    ratio = img.mean(axis=(0, 1)) / ref.mean(axis=(0, 1))
+    assert np.all(np.abs(ratio - 1.0) < 0.01), ratio
+    for by in range(4):
+        for bx in range(4):
+            block = (slice(12 * by, 12 * by + 12), slice(16 * bx, 16 * bx + 16))
+            n = 12 * 16
+            for c in range(3):
+                z = (img[block][..., c].mean() - ref[block][..., c].mean()) / np.sqrt(
+                    (var[block][..., c].sum() + ref_var[block][..., c].sum()) / n ** 2)
+                assert abs(z) < BLOCK_Z, (by, bx, c, z)
