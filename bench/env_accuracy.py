@@ -15,6 +15,7 @@ import numpy as np
 
 from tracer import Film, compile_scene, load_scene, render_tile
 from tracer import constants as C
+from tracer.scene import Sampler
 
 
 def render(compiled, spp):
@@ -39,7 +40,7 @@ def main():
     ref = np.load(a.ref + ".npy").astype(np.float64)
     ref_var = np.load(a.ref + ".var.npy").astype(np.float64)
     scene = load_scene(a.scene)
-    scene = scene.model_copy(update={"render": scene.render.model_copy(update={"sampler": "random"})})
+    scene = scene.model_copy(update={"render": scene.render.model_copy(update={"sampler": Sampler.random})})
     compiled = compile_scene(scene)
     film, secs = render(compiled, a.spp)
     img, var = film.image(), film.variance_of_mean(True)

@@ -259,8 +259,8 @@ def test_file_rules_are_the_mesh_files(tmp_path, monkeypatch):
     # Posted JSON (no folder) may name the built-in maps only.
     assert parse_scene({"environment": {"file": "sky.exr"}}).environment.texels().shape == (32, 64, 3)
     with pytest.raises(SceneError) as err:
-        parse_scene({"environment": {"file": "../scenes/sky.exr"}})
-    assert err.value.errors[0] == "environment.file: '../scenes/sky.exr' leaves the scene's folder"
+        parse_scene({"environment": {"file": "../environment.py"}})
+    assert err.value.errors[0] == "environment.file: '../environment.py' leaves the scene's folder"
     monkeypatch.setenv("PAINTFARM_MAX_ENV_TEXELS", "7")
     with pytest.raises(SceneError) as err:
         ground_scene(tmp_path, {"file": "sky.exr"})
@@ -317,11 +317,12 @@ def test_env_dof_matches_mitsuba():
 
     from tests.tracer.test_triangle_lights import BLOCK_Z
     from tracer import load_scene
+    from tracer.scene import Sampler
     data = Path(__file__).resolve().parents[1] / "data" / "env_dof"
     ref = np.load(data / "env_dof_64.npy").astype(np.float64)
     ref_var = np.load(data / "env_dof_64.var.npy").astype(np.float64)
     sc = load_scene(data / "env_dof.json")
-    sc = sc.model_copy(update={"render": sc.render.model_copy(update={"sampler": "random"})})
+    sc = sc.model_copy(update={"render": sc.render.model_copy(update={"sampler": Sampler.random})})
     film = render(sc)
     img, var = film.image(), film.variance_of_mean(True)
     ratio = img.mean(axis=(0, 1)) / ref.mean(axis=(0, 1))
