@@ -292,7 +292,11 @@ class Environment(_Strict):
     #: Degrees about X, then Y, then Z (as a mesh transform's rotate): the map's frame in the world.
     rotate: Vec3 = (0.0, 0.0, 0.0)
     _texels: np.ndarray = PrivateAttr(default_factory=lambda: np.zeros((1, 1, 3)))
-    _radiance = field_validator("radiance")(_check_emission)
+
+    @field_validator("radiance")
+    @classmethod
+    def _radiance(cls, c):
+        return c if c is None else _check_emission(c)
 
     @model_validator(mode="after")
     def _load(self, info: ValidationInfo) -> "Environment":

@@ -335,3 +335,15 @@ def test_env_dof_matches_mitsuba():
                 z = (img[block][..., c].mean() - ref[block][..., c].mean()) / np.sqrt(
                     (var[block][..., c].sum() + ref_var[block][..., c].sum()) / n ** 2)
                 assert abs(z) < BLOCK_Z, (by, bx, c, z)
+
+
+def test_a_scene_round_trips_through_its_json(tmp_path):
+    # A job's record is the scene's model_dump: unset fields come back as null.
+    write_map(tmp_path, np.ones((2, 4, 3)))
+    for env in ({"radiance": [1, 2, 3]}, {"file": "sky.exr", "rotate": [0, 30, 0]}):
+        sc = ground_scene(tmp_path, env)
+        again = parse_scene(sc.model_dump(mode="json"), base_dir=tmp_path)
+        assert again.model_dump() == sc.model_dump()
+        assert np.array_equal(again.environment.texels(), sc.environment.texels())
+    cam = parse_scene({"camera": {"aperture_radius": 0.1}}).camera
+    assert parse_scene({"camera": cam.model_dump(mode="json")}).camera.focus == 1.0
