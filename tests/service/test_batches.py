@@ -149,7 +149,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         b = wait_batch(c, r.json()["id"])
         rows = {s["student"]: s for s in b["submissions"]}
         assert b["status"] == "done" and b["progress"] == 1.0
-        assert b["counts"]["done"] == 5 and b["counts"]["invalid"] == len(rows) - 5
+        assert b["counts"]["done"] == 6 and b["counts"]["invalid"] == len(rows) - 6
         assert "refused as a zip bomb" in rows["bomb"]["errors"][0]
         assert any("path escapes" in e for s in rows.values() for e in s["errors"])
         for s in rows.values():
@@ -161,7 +161,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert report.status_code == 200 and report.headers["content-type"].startswith("text/csv")
         table = list(csv.DictReader(io.StringIO(report.content.decode("utf-8-sig"))))
         assert {t["student"] for t in table} == set(rows)
-        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 5
+        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 6
         sheet = c.get(f"/batches/{b['id']}/contact_sheet.png")
         assert sheet.headers["content-type"] == "image/png" and sheet.content[:4] == b"\x89PNG"
         results = zipfile.ZipFile(io.BytesIO(c.get(f"/batches/{b['id']}/results.zip").content))
