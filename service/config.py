@@ -127,3 +127,23 @@ STATUS_COLOURS = {"done": (46, 139, 87), "invalid": (214, 120, 0), "failed": (20
 #: Student ids longer than this (UTF-8 bytes) are cut, plus a hash, to name their output folder
 #: (ext4 and most file systems allow 255 bytes per name).
 MAX_DIRNAME_BYTES = 120
+
+# --- Grading a student's own render: bias told from noise (service/course/bias.py) -----------
+#: Blocks of this many pixels a side are tested on their own: large enough that a block mean
+#: is near-normal at 4 spp (64 pixels x 4 samples), small enough that a local bias (one light,
+#: one glass ball) is not averaged away by the rest of the image.
+BIAS_BLOCK_PX = 8
+#: The student's noise (when estimated from the image) is pooled over this many blocks a side
+#: around each block, so a block that missed its share of fireflies is not judged by its own
+#: (too small) spread.
+BIAS_NOISE_POOL_BLOCKS = 3
+#: Benjamini-Hochberg false discovery rate: a correct render fails with at most this probability.
+BIAS_FALSE_ALARM = 0.001
+#: Degrees of freedom of the reference's variance when the caller does not know them (a
+#: reference has thousands of samples per pixel; Welch's df then follows the student's).
+BIAS_MIN_REFERENCE_DOF = 1000.0
+#: The student's estimated variance is never below this fraction of the residual's spread (when
+#: the reference's own variance explains nearly all of it, the estimate would go to zero).
+BIAS_VARIANCE_FLOOR = 0.05
+#: spp at which paintfarm renders the reference of a student's own scene.
+STUDENT_REFERENCE_SPP = 1024

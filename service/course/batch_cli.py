@@ -29,9 +29,32 @@ def _options(args):
               "name": args.name or Path(args.submissions).stem, "tile_size": args.tile_size,
               "size": f"{args.size[0]}x{args.size[1]}" if args.size else None}
     try:
-        return BatchOptions(**{k: v for k, v in fields.items() if v is not None})
+        options = BatchOptions(**{k: v for k, v in fields.items() if v is not None})
     except ValidationError as err:
         _fail([f"--{line.replace('_', '-')}" for line in validation_lines(err.errors())])
+    if getattr(args, "assignment", None):
+        from service.course.assignment import AssignmentError, load_assignment
+        try:
+            assignment, base = load_assignment(args.assignment)
+        except AssignmentError as err:
+            _fail([f"--assignment: {e}" for e in err.errors])
+        if args.name is None and assignment.name:
+            options = options.model_copy(update={"name": None})
+        options = options.with_assignment(assignment)
+        ref = assignment.reference
+        if ref and ref.file:
+            args.reference = str(base / ref.file)
+        if ref and ref.scene is not None:
+            if isinstance(ref.scene, dict):
+                import json
+                import tempfile as _tmp
+                f = _tmp.NamedTemporaryFile("w", suffix=".json", delete=False)
+                json.dump(ref.scene, f)
+                f.close()
+                args.reference_scene = f.name
+            else:
+                args.reference_scene = str(base / ref.scene)
+    return options
 
 
 def _fail(lines: list[str]):
@@ -130,13 +153,17 @@ def _remote(args, options, source: Path, out: Path) -> None:
     if args.reference or args.reference_scene:
         _fail(["--reference/--reference-scene: with --server, render the reference as a job and "
                "give its id as the batch option reference_job (POST /batches)"])
+    assignment = options.assignment
     if source.is_dir():
         payload = _zip_folder(source)
     elif source.is_file():
         payload = source.read_bytes()
     else:
         _fail([f"SUBMISSIONS: {source} does not exist"])
-    form = {k: str(v) for k, v in options.model_dump(exclude_none=True).items()}
+    form = {k: str(v) for k, v in options.model_dump(exclude_none=True,
+                                                     exclude={"assignment"}).items()}
+    if assignment is not None:
+        form["assignment"] = assignment.model_dump_json(exclude_none=True)
     t0 = time.perf_counter()
     with httpx.Client(base_url=args.server, timeout=120) as client:
         try:
@@ -208,6 +235,8 @@ def add_parser(sub, scene_size_type) -> None:
     b.add_argument("--pass-flip", type=float, dest="pass_flip",
                    help="FLIP at or below which a submission 'matches the reference'")
     b.add_argument("--name", help="the batch's name in the report")
+    b.add_argument("--assignment", help="ASSIGNMENT.toml or .json: budget, reference and weighted "
+                                        "tests (docs/batches.md); replaces the budget flags")
     b.add_argument("--server", help="URL of a running service: run the batch there")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_batch)

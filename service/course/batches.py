@@ -19,7 +19,7 @@ import threading
 import time
 import uuid
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -29,9 +29,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from tracer import SceneError, compile_scene, parse_scene
 
 from service.course import grading
+from service.course.assignment import Assignment, scene_features
+from service.course.bias import bias_test
 
 from service.course import report
-from service.config import Settings
+from service.config import BIAS_BLOCK_PX, STUDENT_REFERENCE_SPP, Settings
 from service.jobs.manager import FINISHED, JobConflict, JobManager, JobNotFound, JobStatus
 from service.jobs.limits import scene_errors, scene_limits
 from service.course.report import SubmissionRow
@@ -68,6 +70,27 @@ class BatchOptions(BaseModel):
                                                                   "submission matches the reference")
     reference_job: str | None = Field(None, max_length=64,
                                       description="id of a job whose image is the reference")
+    assignment: Assignment | None = Field(None, description="weighted tests, budget and "
+                                          "reference (docs/assignment.schema.json); its budget "
+                                          "and seed replace the flags'")
+
+    def with_assignment(self, assignment: Assignment) -> "BatchOptions":
+        """These options with an assignment's budget, seed, name and job reference in force."""
+        b = assignment.budget
+        update = {k: v for k, v in (("spp", b.spp), ("size", b.size), ("time_limit_s", b.time_limit_s),
+                                    ("target_error", b.target_error)) if v is not None}
+        update.update(assignment=assignment, seed=assignment.seed)
+        if assignment.name and not self.name:
+            update["name"] = assignment.name
+        if assignment.reference and assignment.reference.job:
+            update["reference_job"] = assignment.reference.job
+        return self.model_copy(update=update)
+
+    @property
+    def own_scene(self) -> bool:
+        """Each submission hands in its own render; paintfarm renders its scene as the reference."""
+        a = self.assignment
+        return bool(a and a.reference and a.reference.own_scene)
 
     def size_cap(self) -> tuple[int, int] | None:
         if not self.size:
@@ -77,8 +100,9 @@ class BatchOptions(BaseModel):
 
 
 class Reference(BaseModel):
-    """Where a batch's reference image comes from: a file (kept in the batch folder) or a job."""
-    kind: Literal["file", "job"]
+    """Where a batch's reference image comes from: a file (kept in the batch folder), a job, or
+    each submission's own scene (own_scene: the submission's job is its reference)."""
+    kind: Literal["file", "job", "own_scene"]
     path: str | None = None
     job_id: str | None = None
 
@@ -156,6 +180,23 @@ class Prepared:
     errors: list[str]
     notes: list[str]
     warnings: list[str]
+    features: dict | None = None
+    #: The student's own render (own_scene assignments), copied with the submission.
+    student_image: Path | None = None
+
+
+#: A student's own render beside its scene: the first of these names found in the folder.
+STUDENT_IMAGE_NAMES = ("image.exr", "render.exr", "image.png", "render.png")
+
+
+def student_image(folder: Path | None) -> Path | None:
+    if folder is None:
+        return None
+    for name in STUDENT_IMAGE_NAMES:
+        if (folder / name).is_file():
+            return folder / name
+    found = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in (".exr", ".png"))
+    return found[0] if found else None
 
 
 def _plain(value):
@@ -197,10 +238,20 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
     notes = []
     data = scene.model_dump(mode="json")
     r = data["render"]
-    if options.spp is not None and r["spp"] > options.spp:
+    image_file = None
+    if options.own_scene:
+        # The job renders the reference of the student's scene: at the reference's spp, at the
+        # scene's own size (the student's image must be compared pixel for pixel).
+        image_file = student_image(sub.scene_file.parent)
+        if image_file is None:
+            return Prepared(None, ["submission: no render (expected image.exr, or image.png in "
+                                   "sRGB, beside the scene)"], [], [])
+        r["spp"] = options.spp or STUDENT_REFERENCE_SPP
+        notes.append(f"reference of the student's scene rendered at {r['spp']} spp")
+    elif options.spp is not None and r["spp"] > options.spp:
         notes.append(f"spp capped from {r['spp']} to {options.spp} (--spp {options.spp})")
         r["spp"] = options.spp
-    cap = options.size_cap()
+    cap = None if options.own_scene else options.size_cap()
     if cap and (r["width"] > cap[0] or r["height"] > cap[1]):
         w, h = _capped_size(r["width"], r["height"], cap)
         notes.append(f"size capped from {r['width']}x{r['height']} to {w}x{h} (--size {options.size})")
@@ -213,7 +264,8 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
     over = scene_limits(scene, settings)
     if over:
         return Prepared(None, over, notes, [])
-    return Prepared(scene, [], notes, list(compile_scene(scene).warnings))
+    return Prepared(scene, [], notes, list(compile_scene(scene).warnings), scene_features(scene),
+                    image_file)
 
 
 def thumbnail(image: np.ndarray) -> np.ndarray:
@@ -273,7 +325,9 @@ class BatchManager:
             job_id = _job_id(batch_id, sub.student, 0)
             rows.append(SubmissionRow(student=sub.student, status="queued", job_id=job_id,
                                       notes=prep.notes, warnings=prep.warnings,
-                                      width=prep.scene.render.width, height=prep.scene.render.height))
+                                      width=prep.scene.render.width, height=prep.scene.render.height,
+                                      features=prep.features,
+                                      student_image=prep.student_image is not None))
             jobs.append((sub, prep, job_id))
         record = BatchRecord(id=batch_id, name=options.name or f"batch {batch_id}", owner=owner,
                              created_at=time.time(), options=options, reference=reference,
@@ -314,6 +368,8 @@ class BatchManager:
 
     def _reference(self, batch_id: str, root: Path, options: BatchOptions, reference_file,
                    reference_scene, owner: str | None) -> Reference | None:
+        if options.own_scene:
+            return Reference(kind="own_scene")
         if reference_file is not None:
             try:
                 image = grading.load_reference(reference_file)
@@ -443,7 +499,9 @@ class BatchManager:
                 batch.replace_row(SubmissionRow(student=student, status="queued", job_id=job_id,
                                                 notes=prep.notes, warnings=prep.warnings,
                                                 width=prep.scene.render.width,
-                                                height=prep.scene.render.height))
+                                                height=prep.scene.render.height,
+                                                features=prep.features,
+                                                student_image=prep.student_image is not None))
                 self._persist(batch)
                 self._submit_job(batch, student, prep, job_id)
             self._changed(batch)
@@ -530,10 +588,11 @@ class BatchManager:
         rec = batch.record
         with_ref = rec.reference is not None
         row = report.score(report.apply_grade(row, grade), with_reference=with_ref,
-                           pass_flip=rec.options.pass_flip)
+                           pass_flip=rec.options.pass_flip, assignment=rec.options.assignment)
         report.write_submission(Path(rec.out_dir) / report.student_dirname(row.student), row,
                                 image, scene, grade, with_reference=with_ref,
-                                pass_flip=rec.options.pass_flip)
+                                pass_flip=rec.options.pass_flip,
+                                assignment=rec.options.assignment)
         batch.replace_row(row)
         batch.thumbs[row.student] = thumbnail(image) if image is not None else None
         if row.student not in rec.written:
@@ -569,6 +628,8 @@ class BatchManager:
         ref = batch.record.reference
         if ref is None:
             return True, None
+        if ref.kind == "own_scene":
+            return True, None   # each submission's job is its own reference (_grade_own)
         if batch.id in self._references:
             return True, self._references[batch.id]
         if ref.kind == "file":
@@ -604,7 +665,16 @@ class BatchManager:
                 if job.status in FINISHED and ready:
                     image = self.jobs.film_image(job.id)
                     grade = None
-                    if ref_image is not None and image is not None and job.status == JobStatus.done:
+                    if rec.reference is not None and rec.reference.kind == "own_scene":
+                        image, grade, note = self._grade_own(batch, row.student, job,
+                                                             image)
+                        if note:
+                            live = live.model_copy(update={"notes": live.notes + [note]})
+                        if grade is not None and grade.bias is not None:
+                            live = live.model_copy(update={
+                                "bias_unbiased": grade.bias.unbiased,
+                                "bias_summary": grade.bias.summary()})
+                    elif ref_image is not None and image is not None and job.status == JobStatus.done:
                         grade = grading.grade(image, ref_image)
                     elif rec.reference is not None and job.status == JobStatus.done:
                         live = live.model_copy(update={"notes": live.notes + [
@@ -623,6 +693,31 @@ class BatchManager:
                 if rec.status == "queued":
                     rec.status = "running"
                 self._changed(batch)
+
+    def _grade_own(self, batch: Batch, student: str, job, reference):
+        """A student's own render against its scene's reference (the job's film): (the image to
+        show, the grade with its bias test, a note). The image shown is the student's."""
+        path = student_image(self._scene_dir(batch, student))
+        if path is None:
+            return None, None, "not graded: the student's render is missing"
+        try:
+            image = grading.load_reference(path)
+        except (grading.ReferenceImageError, OSError, ValueError) as err:
+            return None, None, f"not graded: {err}".replace("reference: ", "render: ", 1)
+        variance = self.jobs.film_variance(job.id)
+        if reference is None or variance is None or job.status != JobStatus.done:
+            return image, None, "not graded: the reference of the scene did not finish"
+        grade = grading.grade(image, reference)
+        if image.shape != reference.shape:
+            return image, grade, (f"bias not tested: the render is {image.shape[1]}x"
+                                  f"{image.shape[0]}, its scene {reference.shape[1]}x"
+                                  f"{reference.shape[0]}")
+        var, independent = variance
+        block = BIAS_BLOCK_PX * BIAS_BLOCK_PX
+        spp = job.scene.render.spp
+        dof = block * max(spp - 1, 1) if independent else block
+        result = bias_test(image, reference, var, reference_dof=dof)
+        return image, replace(grade, bias=result), None
 
     @staticmethod
     def _row_from_job(row: SubmissionRow, job) -> SubmissionRow:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import flip_evaluator
 import numpy as np
@@ -16,6 +17,9 @@ import OpenImageIO as oiio
 
 from service.config import FLIP_BLACK_LUMINANCE, PSNR_IDENTICAL_DB
 from tracer import read_image, relmse, to_display
+
+if TYPE_CHECKING:
+    from service.course.bias import BiasResult
 
 #: Rec. 709 luminance weights (FLIP's own linear_rgb_to_luminance).
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -35,6 +39,8 @@ class Grade:
     flip_map: np.ndarray
     #: What the grader had to do to compare (a resize), or None.
     note: str | None = None
+    #: A student's own render tested for bias against the reference (service.course.bias).
+    bias: "BiasResult | None" = None
 
 
 def load_reference(path: str | Path) -> np.ndarray:

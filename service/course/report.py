@@ -13,7 +13,7 @@ import json
 import math
 import unicodedata
 from pathlib import Path
-from typing import Any, Iterable, Literal
+from typing import TYPE_CHECKING, Any, Iterable, Literal
 
 import numpy as np
 from pydantic import BaseModel, field_validator
@@ -21,6 +21,9 @@ from pydantic import BaseModel, field_validator
 from service.config import MAX_DIRNAME_BYTES
 from service.course.grading import Grade
 from tracer import write_image
+
+if TYPE_CHECKING:
+    from service.course.assignment import Assignment
 
 #: Every status a row can have, finished ones first (the order of counts and of the page's tally).
 STATUSES = ("done", "invalid", "failed", "canceled", "queued", "running")
@@ -47,6 +50,12 @@ class SubmissionRow(BaseModel):
     flip: float | None = None
     psnr: float | None = None
     score: float | None = None              # Gradescope score: the sum of the tests' scores
+    max_score: float | None = None          # the assignment's points
+    tests: list[dict] = []                  # every test: name, score, max_score, status, visibility, output
+    features: dict[str, int] | None = None  # assignment.scene_features of the scene as rendered
+    student_image: bool = False             # the submission handed in its own render
+    bias_unbiased: bool | None = None       # bias.bias_test's verdict on the student's render
+    bias_summary: str | None = None
 
     @field_validator("seconds", "samples_per_s", "relmse_estimate", "relmse_ref", "flip", "psnr",
                      "score")
@@ -60,10 +69,10 @@ class SubmissionRow(BaseModel):
 #: reference) so that a course's scripts read every batch's CSV the same way.
 CSV_COLUMNS = ("student", "status", "stop_reason", "errors", "warnings", "width", "height", "spp",
                "seconds", "samples_per_s", "invalid_samples", "relmse_estimate",
-               "relmse_ref", "flip", "psnr", "score", "notes", "job_id")
+               "relmse_ref", "flip", "psnr", "score", "notes", "job_id", "max_score", "tests")
 #: Lists in a CSV cell are joined with this.
 CSV_LIST_SEPARATOR = " | "
-_TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id"}
+_TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id", "tests"}
 #: A spreadsheet runs a cell that starts with one of these as a formula (OWASP "CSV injection");
 #: the apostrophe is in the set so that guard_cell stays reversible.
 _FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r", "'")
@@ -76,75 +85,36 @@ TEST_CLEAN = "renders without invalid samples"
 TEST_REFERENCE = "matches the reference"
 
 
-def _test(name: str, passed: bool, output: str, max_score: float = 1.0) -> dict:
-    return {"name": name, "score": max_score if passed else 0.0, "max_score": max_score,
-            "status": "passed" if passed else "failed", "output": output}
-
-
 def _lines(title: str, items: Iterable[str]) -> str:
     items = list(items)
     return title + "".join(f"\n  {item}" for item in items)
 
 
-def _render_output(row: SubmissionRow) -> tuple[bool, str]:
-    """Did it render cleanly, and what to tell the student."""
-    if row.status == "invalid":
-        return False, "not rendered: the scene is invalid"
-    if row.status == "failed":
-        return False, _lines("the render failed:", row.errors or ["(no error recorded)"])
-    if row.status == "canceled":
-        return False, "the render was canceled before it finished"
-    if row.status != "done":
-        return False, "not rendered yet"
-    if row.invalid_samples:
-        return False, (f"{row.invalid_samples} invalid samples (NaN, infinite or negative "
-                       f"radiance) were dropped: look for a division by zero or a bad normal")
-    return True, "no invalid samples"
+def assignment_of(assignment: "Assignment | None", *, with_reference: bool,
+                  pass_flip: float | None) -> "Assignment":
+    """The assignment a batch grades by: its own, or the shorthand of the flags."""
+    from service.course.assignment import shorthand
+    return assignment or shorthand(with_reference=with_reference, pass_flip=pass_flip)
 
 
-def _reference_test(row: SubmissionRow, pass_flip: float | None) -> dict:
-    if row.flip is None:
-        return _test(TEST_REFERENCE, False, "not compared: there is no image to compare",
-                     max_score=1.0 if pass_flip is not None else 0.0)
-    figures = (f"FLIP {row.flip:.4f}, relMSE {_fmt(row.relmse_ref)}, PSNR {_fmt(row.psnr)} dB "
-               f"against the reference")
-    if pass_flip is None:
-        # No threshold given: the figures inform the staff, the test counts for nothing.
-        return _test(TEST_REFERENCE, True, figures + " (no pass threshold: not scored)",
-                     max_score=0.0)
-    passed = row.flip <= pass_flip
-    return _test(TEST_REFERENCE, passed,
-                 f"{figures}: {'within' if passed else 'above'} the threshold {pass_flip:g}")
+def results_json(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None,
+                 assignment: "Assignment | None" = None) -> dict:
+    """The submission's results.json in Gradescope's autograder format (formats/gradescope.py):
+    the assignment's tests (or the flags' shorthand: "scene is valid", "renders without invalid
+    samples", and with a reference "matches the reference")."""
+    from service.course.formats.gradescope import results
+    return results(row, assignment_of(assignment, with_reference=with_reference,
+                                      pass_flip=pass_flip))
 
 
-def results_json(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None) -> dict:
-    """The submission's results.json in Gradescope's autograder format.
-
-    Tests (max_score 1 each): "scene is valid", "renders without invalid samples", and with a
-    reference "matches the reference" (FLIP <= pass_flip; without pass_flip it is shown with
-    max_score 0). score is the sum. "gradable" (PrairieLearn's idea) is false when there is no
-    image to grade: an invalid, failed or canceled submission."""
-    valid = row.status != "invalid"
-    if valid:
-        output = _lines("the scene is valid", (f"warning: {w}" for w in row.warnings))
-    else:
-        output = _lines(f"the scene is invalid ({_count(row.errors, 'error')}):", row.errors)
-    tests = [_test(TEST_VALID, valid, output)]
-    clean, output = _render_output(row)
-    tests.append(_test(TEST_CLEAN, clean, output))
-    if with_reference:
-        tests.append(_reference_test(row, pass_flip))
-    return {"score": sum(t["score"] for t in tests),
-            "execution_time": round(row.seconds, 3) if row.seconds is not None else 0.0,
-            "output": summary(row),
-            "gradable": row.status == "done",
-            "tests": tests}
-
-
-def score(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None) -> SubmissionRow:
-    """The row with its score set (the same sum as its results.json)."""
-    value = results_json(row, with_reference=with_reference, pass_flip=pass_flip)["score"]
-    return row.model_copy(update={"score": value})
+def score(row: SubmissionRow, *, with_reference: bool, pass_flip: float | None,
+          assignment: "Assignment | None" = None) -> SubmissionRow:
+    """The row with its tests, score and max_score set (the same as its results.json)."""
+    from service.course.scoring import grade_tests
+    a = assignment_of(assignment, with_reference=with_reference, pass_flip=pass_flip)
+    tests = grade_tests(a, row)
+    return row.model_copy(update={"tests": tests, "score": round(sum(t["score"] for t in tests), 6),
+                                  "max_score": a.max_score})
 
 
 def apply_grade(row: SubmissionRow, grade: Grade | None) -> SubmissionRow:
@@ -225,12 +195,13 @@ def _json(data: Any) -> str:
 
 
 #: Every file write_submission may write into a student's folder.
-SUBMISSION_FILES = ("image.png", "image.exr", "scene.json", "flip.png", "results.json")
+SUBMISSION_FILES = ("image.png", "image.exr", "scene.json", "flip.png", "bias.png", "results.json")
 
 
 def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarray | None,
                      scene: dict | None, grade: Grade | None, *,
-                     with_reference: bool | None = None, pass_flip: float | None = None) -> list[Path]:
+                     with_reference: bool | None = None, pass_flip: float | None = None,
+                     assignment: "Assignment | None" = None) -> list[Path]:
     """Write one submission's files into directory (created): image.png (display), image.exr
     (linear), scene.json (the scene as rendered), flip.png (with a grade) and results.json
     (always). Only what exists: an invalid submission gets results.json alone, and files of an
@@ -254,8 +225,11 @@ def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarra
         Image.fromarray(np.ascontiguousarray(grade.flip_map, dtype=np.uint8), "RGB").save(
             directory / "flip.png")
         written.append(directory / "flip.png")
+        if grade.bias is not None:
+            Image.fromarray(grade.bias.bias_map, "RGB").save(directory / "bias.png")
+            written.append(directory / "bias.png")
     results = results_json(row, with_reference=grade is not None if with_reference is None
-                           else with_reference, pass_flip=pass_flip)
+                           else with_reference, pass_flip=pass_flip, assignment=assignment)
     _write_text(directory / "results.json", _json(results))
     written.append(directory / "results.json")
     return written
@@ -285,6 +259,8 @@ def csv_record(row: SubmissionRow) -> list[str]:
     record = []
     for column in CSV_COLUMNS:
         value = data[column]
+        if column == "tests":
+            value = [f"{t['name']}: {t['score']:g}/{t['max_score']:g}" for t in value]
         if isinstance(value, list):
             value = CSV_LIST_SEPARATOR.join(value)
         text = "" if value is None else str(value)

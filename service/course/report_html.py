@@ -45,6 +45,9 @@ td.details { min-width: 16em; max-width: 30em; }
 ul { margin: 0.2em 0 0; padding-left: 1.2em; overflow-wrap: anywhere; }
 ul.errors { color: #a01020; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
 table.options td:first-child { font-family: monospace; }
+ul.tests { list-style: none; padding-left: 0; } ul.tests pre { margin: 0 0 0.3em; white-space: pre-wrap; font-size: 0.85em; }
+li.test-passed b { color: #1e6b3f; } li.test-failed b { color: #a01020; } .vis { color: #666; font-size: 0.8em; }
+img.biasmap { width: 64px; height: 64px; display: block; margin: 0.3em 0 0 auto; }
 """
 
 # Sorts the table by a clicked column: reads each cell's data-sort (numbers where the column is
@@ -116,6 +119,17 @@ def _list(kind: str, items: list[str]) -> str:
     return f'<ul class="{kind}">' + "".join(f"<li>{e(item)}</li>" for item in items) + "</ul>"
 
 
+def _tests(row: "SubmissionRow") -> str:
+    """Every test of the assignment: its points and its output (the student's results.json)."""
+    if not row.tests:
+        return ""
+    items = "".join(
+        f'<li class="test-{e(t["status"])}"><b>{e(t["name"])}</b> {e(format(t["score"], "g"))}'
+        f'/{e(format(t["max_score"], "g"))} <span class="vis">({e(t["visibility"])})</span>'
+        f'<pre>{e(t["output"])}</pre></li>' for t in row.tests)
+    return f'<ul class="tests">{items}</ul>'
+
+
 def _folder(row: "SubmissionRow") -> str:
     """The student's folder as a relative URL (report.student_dirname, percent-encoded)."""
     from service.course.report import student_dirname
@@ -127,7 +141,8 @@ def _links(row: "SubmissionRow", has_image: bool) -> str:
     folder = _folder(row)
     names = (["image.png", "image.exr"] if has_image else []) + \
         (["scene.json"] if row.status != "invalid" else []) + \
-        (["flip.png"] if row.flip is not None else []) + ["results.json"]
+        (["flip.png"] if row.flip is not None else []) + \
+        (["bias.png"] if row.bias_unbiased is not None else []) + ["results.json"]
     return '<div class="links">' + "".join(
         f'<a href="{e(folder)}/{name}">{name}</a>' for name in names) + "</div>"
 
@@ -149,7 +164,7 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
             # The student's errors, warnings and notes go under the name: read with it, and the
             # table stays narrow enough for a laptop's screen.
             details = (_list("errors", row.errors) + _list("warnings", row.warnings)
-                       + _list("notes", row.notes))
+                       + _list("notes", row.notes) + _tests(row))
             cells.append(f'<td class="details" data-sort="{e(row.student)}"><div class="student">'
                          f'{e(row.student)}</div>{_links(row, image is not None)}{details}</td>')
         elif header == "status":

@@ -229,6 +229,17 @@ class JobManager:
                 raise JobConflict(f"job {job_id} has no image yet: its first pass is not done")
             return job.film.image().astype(np.float32), job.film_version, job.record.image_at
 
+    def film_variance(self, job_id: str) -> tuple[np.ndarray, bool] | None:
+        """(per-pixel variance of the mean image, whether the samples are independent), or None
+        before the first pass: what a batch tests a student's own render against
+        (service.course.bias)."""
+        job = self.get(job_id)
+        with job.lock:
+            if job.film is None or job.record.passes_done == 0:
+                return None
+            independent = job.scene.render.independent_samples
+            return job.film.variance_of_mean(independent).astype(np.float32), independent
+
     def film_image(self, job_id: str) -> np.ndarray | None:
         """The job's current linear image (H x W x 3 float32), or None before its first pass."""
         try:

@@ -58,7 +58,7 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
         assert res["score"] == 2 and [t["name"] for t in res["tests"]] == [
             "scene is valid", "renders without invalid samples"]
     eve = json.loads((out / "eve" / "results.json").read_text())
-    assert eve["score"] == 0 and eve["gradable"] is False
+    assert eve["score"] == 0 and "gradable" not in eve
     assert "scene.objects[0].radius: must be > 0.0" in eve["tests"][0]["output"]
     assert json.loads((out / "report.json").read_text())["counts"]["invalid"] == 7
     assert (out / "contact_sheet.png").read_bytes()[:4] == b"\x89PNG"

@@ -48,12 +48,17 @@ def image(value=0.5, w=32, h=24) -> np.ndarray:
 # --- results.json --------------------------------------------------------------------------------
 
 def check_gradescope(results: dict) -> None:
-    """Gradescope's autograder results.json: the keys and types it reads."""
-    assert set(results) <= {"score", "execution_time", "output", "tests", "gradable"}
+    """Gradescope's autograder results.json (gradescope/autograder_samples docs/specs.md): the
+    keys it defines and nothing else (PrairieLearn's "gradable" is not one of them)."""
+    assert set(results) <= {"score", "execution_time", "output", "output_format",
+                            "test_output_format", "tests", "leaderboard"}
+    assert "gradable" not in results
+    assert results["output_format"] == "md" and results["test_output_format"] == "md"
     assert isinstance(results["score"], float) and isinstance(results["execution_time"], float)
-    assert isinstance(results["output"], str) and isinstance(results["gradable"], bool)
+    assert isinstance(results["output"], str)
     for test in results["tests"]:
-        assert set(test) == {"name", "score", "max_score", "status", "output"}
+        assert set(test) == {"name", "score", "max_score", "status", "visibility", "output"}
+        assert test["visibility"] in ("visible", "hidden", "after_due_date", "after_published")
         assert isinstance(test["name"], str) and isinstance(test["output"], str)
         assert test["status"] in ("passed", "failed")
         assert 0 <= test["score"] <= test["max_score"]
@@ -70,7 +75,7 @@ def test_results_json_of_a_clean_render():
     check_gradescope(results)
     assert [t["name"] for t in results["tests"]] == ["scene is valid",
                                                      "renders without invalid samples"]
-    assert results["score"] == 2.0 and results["gradable"] is True
+    assert results["score"] == 2.0
     assert results["execution_time"] == 1.25
     assert "Rendered 32x24 at 64 spp" in results["output"]
 
@@ -96,7 +101,7 @@ def test_results_json_of_an_invalid_submission_lists_every_error():
     row = invalid_row()
     results = results_json(row, with_reference=True, pass_flip=0.1)
     check_gradescope(results)
-    assert results["score"] == 0.0 and results["gradable"] is False
+    assert results["score"] == 0.0
     valid = by_name(results)["scene is valid"]
     assert valid["status"] == "failed"
     for error in row.errors:
@@ -107,7 +112,7 @@ def test_results_json_of_an_invalid_submission_lists_every_error():
 def test_results_json_of_failed_and_dirty_renders():
     failed = results_json(failed_row(), with_reference=False, pass_flip=None)
     check_gradescope(failed)
-    assert failed["score"] == 1.0 and failed["gradable"] is False   # the scene was valid
+    assert failed["score"] == 1.0   # the scene was valid
     assert "worker died" in by_name(failed)["renders without invalid samples"]["output"]
     dirty = results_json(done_row(invalid_samples=7), with_reference=False, pass_flip=None)
     assert by_name(dirty)["renders without invalid samples"]["status"] == "failed"
@@ -171,7 +176,7 @@ def test_write_submission_of_an_invalid_scene_writes_results_json_alone(tmp_path
     (tmp_path / "m" / "notes.txt").unlink()      # what it did not write, it leaves alone
     assert [p.name for p in (tmp_path / "m").iterdir()] == ["results.json"]
     results = json.loads((tmp_path / "m" / "results.json").read_text())
-    assert results["gradable"] is False and len(results["tests"]) == 3
+    assert "gradable" not in results and len(results["tests"]) == 3
 
 
 def test_student_folders_stay_inside_the_output_folder_and_are_distinct(tmp_path):

@@ -5,6 +5,7 @@ Batches are the staff's tool: with tokens on, a student token gets 403 on every 
 """
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -15,7 +16,9 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from service.auth.tokens import Caller, get_caller
+from service.course.assignment import Assignment, AssignmentError, parse_assignment
 from service.course.batches import Batch, BatchManager, BatchNotFound, BatchOptions
+from tracer import SceneError, parse_scene
 from service.api.deps import BatchesDep, PageDep
 from service.errors import ApiError, error_responses, validation_lines
 from service.jobs.manager import JobConflict
@@ -106,6 +109,8 @@ def _upload_schema() -> dict:
                       "description": "a .zip: <student>.json files or <student>/ folders"}}
     for name, prop in BatchOptions.model_json_schema()["properties"].items():
         props[name] = prop
+    props["assignment"] = {"type": "string", "description": "the assignment as JSON text "
+                           "(docs/assignment.schema.json)"}
     return {"type": "object", "required": ["file"], "properties": props,
             "additionalProperties": False}
 
@@ -130,19 +135,63 @@ async def create_batch(request: Request, manager: BatchesDep, caller: Caller = D
     if request.headers.get("content-type", "").startswith("multipart/form-data"):
         batch = await _create_from_upload(request, manager, caller)
     else:
+        raw = await request.body()
+        assignment = None
         try:
-            body = BatchCreate.model_validate_json(await request.body())
+            data = json.loads(raw)
+        except ValueError:
+            data = None
+        if isinstance(data, dict) and "assignment" in data:
+            assignment = _assignment(data.pop("assignment"))
+            raw = json.dumps(data)
+        try:
+            body = BatchCreate.model_validate_json(raw)
         except ValidationError as err:
             raise ApiError(422, *validation_lines(err.errors())) from None
-        options = BatchOptions(**body.model_dump(exclude={"submissions"}))
+        options = BatchOptions(**body.model_dump(exclude={"submissions", "assignment"}))
+        options, reference_scene = _with_assignment(options, assignment)
         try:
             batch = manager.create(None, options, owner=caller.name,
-                                   scenes=[(s.student, s.scene) for s in body.submissions])
+                                   scenes=[(s.student, s.scene) for s in body.submissions],
+                                   reference_scene=reference_scene)
         except BatchInputError as err:
             raise ApiError(422, *err.errors) from None
     response = _view(manager, batch, 202)
     response.headers["Location"] = f"/batches/{batch.id}"
     return response
+
+
+def _assignment(value) -> Assignment | None:
+    """The assignment of a request (an object, or JSON text in a form field), errors named
+    assignment.<path>."""
+    if value is None or value == "":
+        return None
+    try:
+        return parse_assignment(value if isinstance(value, (dict, str, bytes)) else
+                                json.dumps(value))
+    except AssignmentError as err:
+        raise ApiError(422, *[f"assignment.{e}" if not e.startswith("(") else
+                              f"assignment: {e.split(': ', 1)[-1]}" for e in err.errors]) from None
+
+
+def _with_assignment(options: BatchOptions, assignment: Assignment | None):
+    """(options with the assignment's budget in force, the reference scene to render or None)."""
+    if assignment is None:
+        return options, None
+    ref = assignment.reference
+    reference_scene = None
+    if ref is not None and ref.file is not None:
+        raise ApiError(422, "assignment.reference.file: an image file is for the CLI; over HTTP "
+                            "render the reference as a job and give reference.job")
+    if ref is not None and ref.scene is not None:
+        if not isinstance(ref.scene, dict):
+            raise ApiError(422, "assignment.reference.scene: over HTTP give the scene inline "
+                                "(an object), not a path")
+        try:
+            reference_scene = parse_scene(ref.scene)
+        except SceneError as err:
+            raise ApiError(422, *[f"assignment.reference.scene.{e}" for e in err.errors]) from None
+    return options.with_assignment(assignment), reference_scene
 
 
 async def _create_from_upload(request: Request, manager: BatchManager, caller: Caller) -> Batch:
@@ -154,14 +203,18 @@ async def _create_from_upload(request: Request, manager: BatchManager, caller: C
         upload = form.get("file")
         if upload is None or isinstance(upload, str):
             raise ApiError(422, "file: required: the zip of submissions, as a file field")
+        assignment = _assignment(form.get("assignment"))
         try:
-            options = BatchOptions(**{k: v for k, v in form.items() if k != "file" and v != ""})
+            options = BatchOptions(**{k: v for k, v in form.items()
+                                      if k not in ("file", "assignment") and v != ""})
         except ValidationError as err:
             raise ApiError(422, *validation_lines(err.errors())) from None
+        options, reference_scene = _with_assignment(options, assignment)
         with tempfile.NamedTemporaryFile(suffix=".zip", delete=False) as tmp:
             shutil.copyfileobj(upload.file, tmp)
         try:
-            return manager.create(Path(tmp.name), options, owner=caller.name)
+            return manager.create(Path(tmp.name), options, owner=caller.name,
+                                  reference_scene=reference_scene)
         except BatchInputError as err:
             raise ApiError(422, *err.errors) from None
         finally:
