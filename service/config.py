@@ -147,3 +147,8 @@ BIAS_MIN_REFERENCE_DOF = 1000.0
 BIAS_VARIANCE_FLOOR = 0.05
 #: spp at which paintfarm renders the reference of a student's own scene.
 STUDENT_REFERENCE_SPP = 1024
+#: PrairieLearn refuses a results.json over 1 MB: images are downscaled until the file is below
+#: this (10^6 bytes, under either reading of "1 MB").
+PRAIRIELEARN_MAX_BYTES = 1_000_000
+#: Its images start at this many pixels on the longer side (halved while the file is too big).
+PRAIRIELEARN_IMAGE_PX = 256

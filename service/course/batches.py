@@ -564,7 +564,10 @@ class BatchManager:
         rec = batch.record
         self._ensure_thumbnails(batch)
         report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
-                            options=self.options_view(batch))
+                            options=self.options_view(batch),
+                            max_score=report.assignment_of(
+                                rec.options.assignment, with_reference=rec.reference is not None,
+                                pass_flip=rec.options.pass_flip).max_score)
         batch.report_version = batch.version
 
     def options_view(self, batch: Batch) -> dict:
@@ -584,7 +587,7 @@ class BatchManager:
                     batch.thumbs[student] = None
 
     def _write_row(self, batch: Batch, row: SubmissionRow, image, scene: dict | None,
-                   grade=None) -> None:
+                   grade=None, reference=None) -> None:
         rec = batch.record
         with_ref = rec.reference is not None
         row = report.score(report.apply_grade(row, grade), with_reference=with_ref,
@@ -592,7 +595,8 @@ class BatchManager:
         report.write_submission(Path(rec.out_dir) / report.student_dirname(row.student), row,
                                 image, scene, grade, with_reference=with_ref,
                                 pass_flip=rec.options.pass_flip,
-                                assignment=rec.options.assignment)
+                                assignment=rec.options.assignment,
+                                reference=reference if grade is not None else None)
         batch.replace_row(row)
         batch.thumbs[row.student] = thumbnail(image) if image is not None else None
         if row.student not in rec.written:
@@ -679,7 +683,11 @@ class BatchManager:
                     elif rec.reference is not None and job.status == JobStatus.done:
                         live = live.model_copy(update={"notes": live.notes + [
                             "not graded: the reference image is not available"]})
-                    self._write_row(batch, live, image, job.scene.model_dump(mode="json"), grade)
+                    reference = ref_image
+                    if rec.reference is not None and rec.reference.kind == "own_scene":
+                        reference = self.jobs.film_image(job.id)
+                    self._write_row(batch, live, image, job.scene.model_dump(mode="json"), grade,
+                                    reference)
                     changed = True
                 elif live != row:
                     batch.replace_row(live)

@@ -195,13 +195,15 @@ def _json(data: Any) -> str:
 
 
 #: Every file write_submission may write into a student's folder.
-SUBMISSION_FILES = ("image.png", "image.exr", "scene.json", "flip.png", "bias.png", "results.json")
+SUBMISSION_FILES = ("image.png", "image.exr", "scene.json", "flip.png", "bias.png", "results.json",
+                    "prairielearn.json")
 
 
 def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarray | None,
                      scene: dict | None, grade: Grade | None, *,
                      with_reference: bool | None = None, pass_flip: float | None = None,
-                     assignment: "Assignment | None" = None) -> list[Path]:
+                     assignment: "Assignment | None" = None,
+                     reference: np.ndarray | None = None) -> list[Path]:
     """Write one submission's files into directory (created): image.png (display), image.exr
     (linear), scene.json (the scene as rendered), flip.png (with a grade) and results.json
     (always). Only what exists: an invalid submission gets results.json alone, and files of an
@@ -232,6 +234,20 @@ def write_submission(directory: str | Path, row: SubmissionRow, image: np.ndarra
                            else with_reference, pass_flip=pass_flip, assignment=assignment)
     _write_text(directory / "results.json", _json(results))
     written.append(directory / "results.json")
+    from service.course.formats import prairielearn
+    from tracer import to_display
+    images = {}
+    if image is not None:
+        images["render"] = to_display(np.asarray(image, np.float32))
+    if reference is not None:
+        images["reference"] = to_display(np.asarray(reference, np.float32))
+    if grade is not None:
+        images["bias map" if grade.bias is not None else "FLIP error map"] = (
+            grade.bias.bias_map if grade.bias is not None else grade.flip_map)
+    a = assignment_of(assignment, with_reference=grade is not None if with_reference is None
+                      else with_reference, pass_flip=pass_flip)
+    _write_text(directory / "prairielearn.json", _json(prairielearn.results(row, a, images)))
+    written.append(directory / "prairielearn.json")
     return written
 
 
@@ -292,7 +308,8 @@ def report_data(rows: list[SubmissionRow], *, title: str, options: dict) -> dict
 
 
 def write_report(out_dir: str | Path, rows: list[SubmissionRow],
-                 thumbnails: dict[str, np.ndarray | None], *, title: str, options: dict) -> list[Path]:
+                 thumbnails: dict[str, np.ndarray | None], *, title: str, options: dict,
+                 max_score: float | None = None) -> list[Path]:
     """Write report.csv, report.json, contact_sheet.png and index.html into out_dir.
 
     thumbnails maps a student id to its image (H x W x 3: linear float, or uint8 display) or
@@ -308,15 +325,24 @@ def write_report(out_dir: str | Path, rows: list[SubmissionRow],
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / name for name in ("report.csv", "report.json", "contact_sheet.png",
                                          "index.html")]
-    flip_maps = {}
+    flip_maps, bias_maps = {}, {}
     for row in rows:
         flip_png = out_dir / student_dirname(row.student) / "flip.png"
         if row.flip is not None and flip_png.is_file():
             with Image.open(flip_png) as picture:
                 flip_maps[row.student] = np.asarray(picture.convert("RGB"))
+        bias_png = out_dir / student_dirname(row.student) / "bias.png"
+        if row.bias_unbiased is not None and bias_png.is_file():
+            with Image.open(bias_png) as picture:
+                bias_maps[row.student] = np.asarray(picture.convert("RGB"))
     write_csv(paths[0], rows)
     _write_text(paths[1], _json(report_data(rows, title=title, options=options)))
     contact_sheet(rows, thumbnails, title=title).save(paths[2])
+    from service.course.formats import canvas
+    canvas.write_csv(out_dir / "canvas.csv", rows, assignment_name=title,
+                     max_score=max_score if max_score is not None else
+                     max((r.max_score or 0.0 for r in rows), default=0.0))
+    paths.append(out_dir / "canvas.csv")
     _write_text(paths[3], report_html(rows, thumbnails, title=title, options=options,
-                                      flip_maps=flip_maps))
+                                      flip_maps=flip_maps, bias_maps=bias_maps))
     return paths

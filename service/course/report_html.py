@@ -147,7 +147,8 @@ def _links(row: "SubmissionRow", has_image: bool) -> str:
         f'<a href="{e(folder)}/{name}">{name}</a>' for name in names) + "</div>"
 
 
-def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | None) -> str:
+def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | None,
+         bias_map: np.ndarray | None = None) -> str:
     try:
         picture = thumbnail(image) if image is not None else placeholder(row)
     except Exception:
@@ -165,6 +166,9 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
             # table stays narrow enough for a laptop's screen.
             details = (_list("errors", row.errors) + _list("warnings", row.warnings)
                        + _list("notes", row.notes) + _tests(row))
+            if bias_map is not None:   # where the student's render is biased, at a glance
+                details += (f'<a href="{e(_folder(row))}/bias.png"><img class="biasmap" '
+                            f'alt="bias map" src="{_png_uri(thumbnail(bias_map))}"></a>')
             cells.append(f'<td class="details" data-sort="{e(row.student)}"><div class="student">'
                          f'{e(row.student)}</div>{_links(row, image is not None)}{details}</td>')
         elif header == "status":
@@ -200,10 +204,12 @@ def _options(options: dict) -> str:
 
 
 def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | None], *,
-                title: str, options: dict, flip_maps: dict[str, np.ndarray] | None = None) -> str:
+                title: str, options: dict, flip_maps: dict[str, np.ndarray] | None = None,
+                bias_maps: dict[str, np.ndarray] | None = None) -> str:
     """The page. thumbnails as for the contact sheet; flip_maps (uint8 FLIP error maps by
     student) are shown under the FLIP figures."""
     flip_maps = flip_maps or {}
+    bias_maps = bias_maps or {}
     from service.course.report import counts
     number = ' data-type="number"'
     heads = "".join(
@@ -213,8 +219,8 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
         for header, _, numeric in _COLUMNS)
     tally = "".join(f'<span class="badge status-{e(status)}">{e(status)} {n}</span>'
                     for status, n in counts(rows).items() if n)
-    body = "\n".join(_row(row, thumbnails.get(row.student), flip_maps.get(row.student))
-                     for row in rows)
+    body = "\n".join(_row(row, thumbnails.get(row.student), flip_maps.get(row.student),
+                          bias_maps.get(row.student)) for row in rows)
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>

@@ -155,7 +155,8 @@ def test_write_submission_writes_every_file_of_a_graded_render(tmp_path):
     scene = {"render": {"width": 32, "height": 24, "spp": 64}, "objects": []}
     write_submission(tmp_path / "alice", row, linear, scene, g, pass_flip=0.5)
     names = sorted(p.name for p in (tmp_path / "alice").iterdir())
-    assert names == ["flip.png", "image.exr", "image.png", "results.json", "scene.json"]
+    assert names == ["flip.png", "image.exr", "image.png", "prairielearn.json", "results.json",
+                     "scene.json"]
     np.testing.assert_array_equal(read_image(tmp_path / "alice" / "image.exr"), linear)
     np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "alice" / "image.png")),
                                   to_display(linear))
@@ -167,14 +168,15 @@ def test_write_submission_writes_every_file_of_a_graded_render(tmp_path):
     assert "matches the reference" in by_name(results)
 
 
-def test_write_submission_of_an_invalid_scene_writes_results_json_alone(tmp_path):
+def test_write_submission_of_an_invalid_scene_writes_the_results_alone(tmp_path):
     # Over an earlier run's files (a rerun that turned invalid): none of them is left behind.
     write_submission(tmp_path / "m", done_row(), image(), {"objects": []}, grade(image(), image()))
     (tmp_path / "m" / "notes.txt").write_text("the staff's own file")
     write_submission(tmp_path / "m", invalid_row(), None, None, None, with_reference=True,
                      pass_flip=0.1)
     (tmp_path / "m" / "notes.txt").unlink()      # what it did not write, it leaves alone
-    assert [p.name for p in (tmp_path / "m").iterdir()] == ["results.json"]
+    assert sorted(p.name for p in (tmp_path / "m").iterdir()) == ["prairielearn.json", "results.json"]
+    assert json.loads((tmp_path / "m" / "prairielearn.json").read_text())["gradable"] is False
     results = json.loads((tmp_path / "m" / "results.json").read_text())
     assert "gradable" not in results and len(results["tests"]) == 3
 
@@ -225,12 +227,12 @@ def test_csv_round_trips_hostile_ids_and_never_starts_a_cell_with_a_formula(tmp_
     assert back[2]["spp"] == "64" and back[2]["seconds"] == "1.25" and back[0]["spp"] == ""
 
 
-def test_write_report_writes_the_four_files(tmp_path):
+def test_write_report_writes_the_report_files(tmp_path):
     rows = [done_row("alice"), invalid_row(), failed_row()]
     thumbs = {"alice": image(0.3), "mallory": None}
     paths = write_report(tmp_path, rows, thumbs, title="CS 101", options={"spp": 64, "seed": 7})
-    assert sorted(p.name for p in paths) == ["contact_sheet.png", "index.html", "report.csv",
-                                             "report.json"]
+    assert sorted(p.name for p in paths) == ["canvas.csv", "contact_sheet.png", "index.html",
+                                             "report.csv", "report.json"]
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["counts"] == {"done": 1, "invalid": 1, "failed": 1, "canceled": 0, "queued": 0,
                                 "running": 0}
