@@ -165,7 +165,8 @@ def _remote(args, options, source: Path, out: Path) -> None:
     if assignment is not None:
         form["assignment"] = assignment.model_dump_json(exclude_none=True)
     t0 = time.perf_counter()
-    with httpx.Client(base_url=args.server, timeout=120) as client:
+    headers = {"Authorization": f"Bearer {args.token}"} if getattr(args, "token", None) else {}
+    with httpx.Client(base_url=args.server, timeout=120, headers=headers) as client:
         try:
             r = client.post("/batches", data=form, files={"file": ("submissions.zip", payload,
                                                                    "application/zip")})
@@ -213,7 +214,30 @@ def cmd_compare(args) -> None:
           (f"  ({g.note})" if g.note else ""))
 
 
+def cmd_autograder(args) -> None:
+    from service.course.assignment import AssignmentError
+    from service.course.autograder import build_gradescope_zip
+    try:
+        names = build_gradescope_zip(args.assignment, args.output, server=args.server,
+                                     token=args.token, package=args.package)
+    except AssignmentError as err:
+        _fail([f"ASSIGNMENT: {e}" for e in err.errors])
+    print(f"autograder: {args.output} ({', '.join(names)}): upload it as the assignment's "
+          f"autograder on Gradescope")
+
+
 def add_parser(sub, scene_size_type) -> None:
+    a = sub.add_parser("autograder", help="build an autograder zip for a course platform")
+    platforms = a.add_subparsers(dest="platform", required=True)
+    g = platforms.add_parser("gradescope", help="Gradescope's setup.sh + run_autograder zip")
+    g.add_argument("assignment", help="ASSIGNMENT.toml or .json")
+    g.add_argument("-o", "--output", default="autograder.zip")
+    g.add_argument("--server", help="grade on this paintfarm service instead of locally")
+    g.add_argument("--token", help="with --server: a staff token (kept in the zip)")
+    g.add_argument("--package", default="paintfarm",
+                   help="what setup.sh pip-installs (a version, a git URL or a wheel URL)")
+    g.set_defaults(func=cmd_autograder)
+
     c = sub.add_parser("compare", help="grade one image against a reference (relMSE, FLIP, PSNR)")
     c.add_argument("image", help="IMAGE.exr")
     c.add_argument("reference", help="REF.exr")
@@ -238,5 +262,6 @@ def add_parser(sub, scene_size_type) -> None:
     b.add_argument("--assignment", help="ASSIGNMENT.toml or .json: budget, reference and weighted "
                                         "tests (docs/batches.md); replaces the budget flags")
     b.add_argument("--server", help="URL of a running service: run the batch there")
+    b.add_argument("--token", help="with --server: a staff token (Authorization: Bearer)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_batch)
