@@ -204,10 +204,6 @@ def _plain(value):
     return getattr(value, "value", value)
 
 
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not allowed (JSON has no NaN or Infinity)")
-
-
 def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepared:
     """One submission as the scene that will render (budget applied, seed derived), or its
     errors: every error as "field: rule", as /jobs reports them."""
@@ -222,12 +218,12 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
         return Prepared(None, [f"scene: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
                                f"{err.start})"], [], [])
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        # NaN and Infinity are read as numbers so that validation names their field, as /jobs
+        # does ("scene.objects[2].radius: must be a finite number"), not just the token.
+        data = json.loads(text)
     except json.JSONDecodeError as err:
         return Prepared(None, [f"scene: not valid JSON (line {err.lineno} column {err.colno}: "
                                f"{err.msg})"], [], [])
-    except ValueError as err:
-        return Prepared(None, [f"scene: {err}"], [], [])
     if not isinstance(data, dict):
         return Prepared(None, [f"scene: must be a JSON object, not {type(data).__name__}"], [], [])
     base = sub.scene_file.parent
