@@ -214,6 +214,35 @@ def cmd_compare(args) -> None:
           (f"  ({g.note})" if g.note else ""))
 
 
+def cmd_regrade(args) -> None:
+    """Score a finished batch's output folder again under a new assignment and/or reference,
+    rendering nothing; prints whose score moved."""
+    from service.course import grading
+    from service.course.assignment import AssignmentError, load_assignment, shorthand
+    from service.course.regrade import regrade_folder
+    out = Path(args.output_dir)
+    if not (out / "report.json").is_file():
+        _fail([f"OUT_DIR: {out} holds no report.json (the output folder of paintfarm batch)"])
+    if args.assignment:
+        try:
+            assignment, _ = load_assignment(args.assignment)
+        except AssignmentError as err:
+            _fail([f"--assignment: {e}" for e in err.errors])
+    else:
+        assignment = shorthand(with_reference=True, pass_flip=args.pass_flip)
+    reference = None
+    if args.reference:
+        try:
+            reference = grading.load_reference(args.reference)
+        except grading.ReferenceImageError as err:
+            _fail([f"--reference: {err}"])
+    moved = regrade_folder(out, assignment, reference)
+    print(f"regrade: {len(moved)} scores moved; table in {out / 'moved.csv'}")
+    for m in moved:
+        print(f"  {m.student}: {m.old if m.old is not None else '-'} -> "
+              f"{m.new if m.new is not None else '-'} ({m.change:+g})")
+
+
 def cmd_autograder(args) -> None:
     from service.course.assignment import AssignmentError
     from service.course.autograder import build_gradescope_zip
@@ -227,6 +256,15 @@ def cmd_autograder(args) -> None:
 
 
 def add_parser(sub, scene_size_type) -> None:
+    r = sub.add_parser("regrade", help="score a finished batch again (new assignment, thresholds "
+                                       "or reference) without rendering")
+    r.add_argument("output_dir", help="OUT_DIR of paintfarm batch (rewritten in place)")
+    r.add_argument("--assignment", help="the new ASSIGNMENT.toml or .json")
+    r.add_argument("--reference", help="a new REF.exr: every image graded against it again")
+    r.add_argument("--pass-flip", type=float, dest="pass_flip",
+                   help="without --assignment: the flags' shorthand with this threshold")
+    r.set_defaults(func=cmd_regrade)
+
     a = sub.add_parser("autograder", help="build an autograder zip for a course platform")
     platforms = a.add_subparsers(dest="platform", required=True)
     g = platforms.add_parser("gradescope", help="Gradescope's setup.sh + run_autograder zip")

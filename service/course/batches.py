@@ -503,6 +503,27 @@ class BatchManager:
             self._changed(batch)
         return batch
 
+    def regrade(self, batch_id: str, assignment: Assignment) -> list:
+        """Score a finished batch again under another assignment (tests, points, thresholds),
+        rendering nothing; returns whose score moved (service.course.regrade.Moved)."""
+        from service.course import regrade
+        batch = self.get(batch_id)
+        with batch.lock:
+            rec = batch.record
+            if rec.status not in ("done", "canceled"):
+                raise JobConflict(f"batch {batch_id} is still {rec.status}: regrade it once done")
+            new_rows, moved, _ = regrade.rescore(rec.rows, assignment)
+            for old, row in zip(rec.rows, new_rows):
+                if row != old and row.student in rec.written:
+                    regrade.write_student_files(Path(rec.out_dir) / report.student_dirname(
+                        row.student), row, assignment)
+            rec.rows = new_rows
+            rec.options = rec.options.model_copy(update={"assignment": assignment})
+            self._changed(batch)
+            self._write_report(batch)
+            regrade.write_moved(Path(rec.out_dir) / "moved.csv", moved)
+        return moved
+
     def shutdown(self) -> None:
         self._stopping.set()
         self._watcher.join(timeout=5)

@@ -259,6 +259,39 @@ def rerun_submission(batch_id: str, student: str, manager: BatchesDep):
         raise ApiError(409, f"status: {err}") from None
 
 
+class RegradeIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    assignment: dict[str, Any] = Field(description="the new assignment (docs/assignment.schema.json)")
+
+
+class MovedScore(BaseModel):
+    student: str
+    old_score: float | None
+    new_score: float | None
+    change: float
+
+
+class RegradeOut(BaseModel):
+    batch: BatchView
+    moved: list[MovedScore]
+
+
+@router.post("/{batch_id}/regrade", response_model=RegradeOut, responses=error_responses(404, 409))
+def regrade_batch(batch_id: str, body: RegradeIn, manager: BatchesDep):
+    """Score a finished batch again under a new assignment (tests, points, thresholds) without
+    rendering; the answer lists whose score moved and by how much (also moved.csv)."""
+    _batch(manager, batch_id)
+    assignment = _assignment(body.assignment)
+    try:
+        moved = manager.regrade(batch_id, assignment)
+    except JobConflict as err:
+        raise ApiError(409, f"status: {err}") from None
+    view = batch_summary(manager, manager.get(batch_id), BatchView)
+    return JSONBytes(RegradeOut(batch=view, moved=[MovedScore(
+        student=m.student, old_score=m.old, new_score=m.new, change=m.change)
+        for m in moved]).model_dump_json())
+
+
 class HTMLResponse(Response):
     media_type = "text/html"
 
