@@ -152,3 +152,9 @@ STUDENT_REFERENCE_SPP = 1024
 PRAIRIELEARN_MAX_BYTES = 1_000_000
 #: Its images start at this many pixels on the longer side (halved while the file is too big).
 PRAIRIELEARN_IMAGE_PX = 256
+#: Integrity hints (service/course/integrity.py): scenes whose numbers agree once rounded to
+#: this many decimals are near copies; renders closer than this relMSE to each other are closer
+#: than two independent renders' noise allows (a 64 spp render of the room differs from another
+#: seed's by about 1e-2).
+INTEGRITY_ROUND_DIGITS = 1
+INTEGRITY_RENDER_RELMSE = 1e-6

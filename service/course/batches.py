@@ -580,12 +580,28 @@ class BatchManager:
     def _write_report(self, batch: Batch) -> None:
         rec = batch.record
         self._ensure_thumbnails(batch)
+        self._integrity(batch)
         report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
                             options=self.options_view(batch),
                             max_score=report.assignment_of(
                                 rec.options.assignment, with_reference=rec.reference is not None,
                                 pass_flip=rec.options.pass_flip).max_score)
         batch.report_version = batch.version
+
+    def _integrity(self, batch: Batch) -> None:
+        """Each row's integrity hints, from the scenes as rendered and the thumbnails."""
+        from service.course import integrity
+        rec = batch.record
+        scenes = {}
+        for row in rec.rows:
+            path = Path(rec.out_dir) / report.student_dirname(row.student) / "scene.json"
+            if row.student in rec.written and path.is_file():
+                try:
+                    scenes[row.student] = json.loads(path.read_text(encoding="utf-8"))
+                except ValueError:
+                    continue
+        hints = integrity.find(scenes, {s: t for s, t in batch.thumbs.items() if t is not None})
+        rec.rows = [r.model_copy(update={"integrity": hints.get(r.student, [])}) for r in rec.rows]
 
     def options_view(self, batch: Batch) -> dict:
         o = batch.record.options.model_dump()

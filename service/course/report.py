@@ -56,6 +56,7 @@ class SubmissionRow(BaseModel):
     student_image: bool = False             # the submission handed in its own render
     bias_unbiased: bool | None = None       # bias.bias_test's verdict on the student's render
     bias_summary: str | None = None
+    integrity: list[str] = []               # integrity.find's hints: copies, near copies (never a verdict)
 
     @field_validator("seconds", "samples_per_s", "relmse_estimate", "relmse_ref", "flip", "psnr",
                      "score")
@@ -69,10 +70,12 @@ class SubmissionRow(BaseModel):
 #: reference) so that a course's scripts read every batch's CSV the same way.
 CSV_COLUMNS = ("student", "status", "stop_reason", "errors", "warnings", "width", "height", "spp",
                "seconds", "samples_per_s", "invalid_samples", "relmse_estimate",
-               "relmse_ref", "flip", "psnr", "score", "notes", "job_id", "max_score", "tests")
+               "relmse_ref", "flip", "psnr", "score", "notes", "job_id", "max_score", "tests",
+               "integrity")
 #: Lists in a CSV cell are joined with this.
 CSV_LIST_SEPARATOR = " | "
-_TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id", "tests"}
+_TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id", "tests",
+                 "integrity"}
 #: A spreadsheet runs a cell that starts with one of these as a formula (OWASP "CSV injection");
 #: the apostrophe is in the set so that guard_cell stays reversible.
 _FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r", "'")

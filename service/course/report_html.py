@@ -43,7 +43,7 @@ img.flipmap { width: 64px; height: 64px; display: block; margin: 0.3em 0 0 auto;
 .status-queued, .status-running { background: #466ebe; }
 td.details { min-width: 16em; max-width: 30em; }
 ul { margin: 0.2em 0 0; padding-left: 1.2em; overflow-wrap: anywhere; }
-ul.errors { color: #a01020; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
+ul.errors { color: #a01020; } ul.integrity { color: #6a3d9a; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
 table.options td:first-child { font-family: monospace; }
 ul.tests { list-style: none; padding-left: 0; } ul.tests pre { margin: 0 0 0.3em; white-space: pre-wrap; font-size: 0.85em; }
 li.test-passed b { color: #1e6b3f; } li.test-failed b { color: #a01020; } .vis { color: #666; font-size: 0.8em; }
@@ -165,7 +165,8 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
             # The student's errors, warnings and notes go under the name: read with it, and the
             # table stays narrow enough for a laptop's screen.
             details = (_list("errors", row.errors) + _list("warnings", row.warnings)
-                       + _list("notes", row.notes) + _tests(row))
+                       + _list("notes", row.notes) + _list("integrity", row.integrity)
+                       + _tests(row))
             if bias_map is not None:   # where the student's render is biased, at a glance
                 details += (f'<a href="{e(_folder(row))}/bias.png"><img class="biasmap" '
                             f'alt="bias map" src="{_png_uri(thumbnail(bias_map))}"></a>')
@@ -193,6 +194,18 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
             else:
                 cells.append(f'<td data-sort="{e(value or "")}">{e(value or "")}</td>')
     return "<tr>" + "".join(cells) + "</tr>"
+
+
+def _integrity(rows: list["SubmissionRow"]) -> str:
+    """The integrity section: hints to look at, never a verdict."""
+    flagged = [r for r in rows if r.integrity]
+    if not flagged:
+        return ('<h2>Integrity</h2><p>No submission is a copy or near copy of another or of an '
+                'example scene, and no two renders match more closely than noise allows.</p>')
+    items = "".join(f'<li><span class="student">{e(r.student)}</span>{_list("notes", r.integrity)}'
+                    f'</li>' for r in flagged)
+    return ('<h2>Integrity</h2><p>Hints to look at, never a verdict on their own: students may '
+            f'start from the same example scene.</p><ul class="integrity">{items}</ul>')
 
 
 def _options(options: dict) -> str:
@@ -241,6 +254,7 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
 {body}
 </tbody>
 </table>
+{_integrity(rows)}
 <h2>Options</h2>
 {_options(options)}
 <script>{_SCRIPT}</script>
