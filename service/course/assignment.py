@@ -236,6 +236,9 @@ def shorthand(*, with_reference: bool, pass_flip: float | None) -> Assignment:
                       rule=NoInvalidSamples(kind="no_invalid_samples"))]
     reference = None
     if with_reference:
+        # Where the flags' reference comes from is the batch's business (--reference,
+        # --reference-scene, reference_job); the placeholder only satisfies the rule that a
+        # matches_reference test has a reference.
         reference = ReferenceSpec(job="(flags)")
         threshold = pass_flip if pass_flip is not None else 1.0
         tests.append(TestSpec(name="matches the reference", points=1.0 if pass_flip is not None

@@ -46,11 +46,15 @@ def _options(args):
             args.reference = str(base / ref.file)
         if ref and ref.scene is not None:
             if isinstance(ref.scene, dict):
+                # An inline reference scene: written beside nothing, read once by load_scene.
+                import atexit
                 import json
+                import os
                 import tempfile as _tmp
                 f = _tmp.NamedTemporaryFile("w", suffix=".json", delete=False)
                 json.dump(ref.scene, f)
                 f.close()
+                atexit.register(os.unlink, f.name)
                 args.reference_scene = f.name
             else:
                 args.reference_scene = str(base / ref.scene)
