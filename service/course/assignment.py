@@ -201,10 +201,12 @@ def validation_errors(err: ValidationError) -> list[str]:
 
 
 def parse_assignment(data: dict | str | bytes) -> Assignment:
+    """Validated in strict mode, as a batch's options are: false is not a seed, "8" not an spp
+    (the published schema says so, and every client generated from it)."""
     try:
         if isinstance(data, (str, bytes)):
             data = json.loads(data)
-        return Assignment.model_validate(data)
+        return Assignment.model_validate(data, strict=True)
     except json.JSONDecodeError as err:
         raise AssignmentError([f"(assignment): not valid JSON (line {err.lineno} column "
                                f"{err.colno}: {err.msg})"]) from None
