@@ -249,8 +249,14 @@ def cmd_regrade(args) -> None:
 
 def cmd_autograder(args) -> None:
     from service.course.assignment import AssignmentError
-    from service.course.autograder import build_gradescope_zip
+    from service.course.autograder import build_gradescope_zip, build_prairielearn
     try:
+        if args.platform == "prairielearn":
+            names = build_prairielearn(args.assignment, args.output, server=args.server,
+                                       token=args.token)
+            print(f"autograder: {args.output}/ ({', '.join(names)}): the question's tests/ "
+                  f"folder; entrypoint /grade/tests/run.sh")
+            return
         names = build_gradescope_zip(args.assignment, args.output, server=args.server,
                                      token=args.token, package=args.package)
     except AssignmentError as err:
@@ -279,6 +285,13 @@ def add_parser(sub, scene_size_type) -> None:
     g.add_argument("--package", default="paintfarm",
                    help="what setup.sh pip-installs (a version, a git URL or a wheel URL)")
     g.set_defaults(func=cmd_autograder)
+    pl = platforms.add_parser("prairielearn", help="PrairieLearn's external grader: a question's "
+                                                   "tests/ folder with run.sh")
+    pl.add_argument("assignment", help="ASSIGNMENT.toml or .json")
+    pl.add_argument("-o", "--output", default="tests", help="the folder to write (the question's tests/)")
+    pl.add_argument("--server", help="grade on this paintfarm service instead of locally")
+    pl.add_argument("--token", help="with --server: a staff token (kept in the folder)")
+    pl.set_defaults(func=cmd_autograder)
 
     c = sub.add_parser("compare", help="grade one image against a reference (relMSE, FLIP, PSNR)")
     c.add_argument("image", help="IMAGE.exr")

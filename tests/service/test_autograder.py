@@ -74,3 +74,29 @@ def test_run_autograder_of_a_broken_submission_still_writes_results(tmp_path):
     check_gradescope(results)
     assert results["score"] == 0
     assert "objects[0]" in {t["name"]: t for t in results["tests"]}["scene is valid"]["output"]
+
+
+def test_prairielearn_external_grader(tmp_path):
+    """The question's tests/ folder, run as PrairieLearn runs it: /grade/tests/run.sh with the
+    student's files in /grade/student, results in /grade/results/results.json."""
+    root = tmp_path / "grade"
+    paintfarm("autograder", "prairielearn", str(EXAMPLE), "-o", str(root / "tests"))
+    assert (root / "tests" / "run.sh").stat().st_mode & stat.S_IXUSR
+    (root / "student").mkdir()
+    shutil.copy(COURSE / "ada.json", root / "student" / "scene.json")
+    env = {**os.environ, "PAINTFARM_AUTOGRADER_ROOT": str(root), "PAINTFARM_PYTHON": sys.executable,
+           "PYTHONPATH": str(ROOT), "PAINTFARM_BATCH_REFERENCE_SPP": "64",
+           "PAINTFARM_AUTOGRADER_WORKERS": "2"}
+    run = subprocess.run([str(root / "tests" / "run.sh")], cwd=root, env=env, capture_output=True,
+                         text=True, timeout=400)
+    assert run.returncode == 0, run.stderr[-2000:]
+    results = json.loads((root / "results" / "results.json").read_text())
+    assert results["gradable"] is True and 0 < results["score"] <= 1
+    assert len(results["tests"]) == 8 and all("max_points" in t for t in results["tests"])
+    assert [i["label"] for i in results["images"]] == ["render", "reference", "FLIP error map"]
+    # An invalid scene: not gradable, with the errors.
+    (root / "student" / "scene.json").write_text('{"objects": [{"type": "sphere", "radius": -1}]}')
+    subprocess.run([str(root / "tests" / "run.sh")], cwd=root, env=env, capture_output=True,
+                   text=True, timeout=400, check=True)
+    results = json.loads((root / "results" / "results.json").read_text())
+    assert results["gradable"] is False and any("objects[0]" in e for e in results["format_errors"])
