@@ -29,9 +29,36 @@ def _options(args):
               "name": args.name or Path(args.submissions).stem, "tile_size": args.tile_size,
               "size": f"{args.size[0]}x{args.size[1]}" if args.size else None}
     try:
-        return BatchOptions(**{k: v for k, v in fields.items() if v is not None})
+        options = BatchOptions(**{k: v for k, v in fields.items() if v is not None})
     except ValidationError as err:
         _fail([f"--{line.replace('_', '-')}" for line in validation_lines(err.errors())])
+    if getattr(args, "assignment", None):
+        from service.course.assignment import AssignmentError, load_assignment
+        try:
+            assignment, base = load_assignment(args.assignment)
+        except AssignmentError as err:
+            _fail([f"--assignment: {e}" for e in err.errors])
+        if args.name is None and assignment.name:
+            options = options.model_copy(update={"name": None})
+        options = options.with_assignment(assignment)
+        ref = assignment.reference
+        if ref and ref.file:
+            args.reference = str(base / ref.file)
+        if ref and ref.scene is not None:
+            if isinstance(ref.scene, dict):
+                # An inline reference scene: written beside nothing, read once by load_scene.
+                import atexit
+                import json
+                import os
+                import tempfile as _tmp
+                f = _tmp.NamedTemporaryFile("w", suffix=".json", delete=False)
+                json.dump(ref.scene, f)
+                f.close()
+                atexit.register(os.unlink, f.name)
+                args.reference_scene = f.name
+            else:
+                args.reference_scene = str(base / ref.scene)
+    return options
 
 
 class StopSignal(SystemExit):
@@ -150,15 +177,20 @@ def _remote(args, options, source: Path, out: Path) -> None:
     if args.reference or args.reference_scene:
         _fail(["--reference/--reference-scene: with --server, render the reference as a job and "
                "give its id as the batch option reference_job (POST /batches)"])
+    assignment = options.assignment
     if source.is_dir():
         payload = _zip_folder(source)
     elif source.is_file():
         payload = source.read_bytes()
     else:
         _fail([f"SUBMISSIONS: {source} does not exist"])
-    form = {k: str(v) for k, v in options.model_dump(exclude_none=True).items()}
+    form = {k: str(v) for k, v in options.model_dump(exclude_none=True,
+                                                     exclude={"assignment"}).items()}
+    if assignment is not None:
+        form["assignment"] = assignment.model_dump_json(exclude_none=True)
     t0 = time.perf_counter()
-    with httpx.Client(base_url=args.server, timeout=120) as client:
+    headers = {"Authorization": f"Bearer {args.token}"} if getattr(args, "token", None) else {}
+    with httpx.Client(base_url=args.server, timeout=120, headers=headers) as client:
         try:
             r = client.post("/batches", data=form, files={"file": ("submissions.zip", payload,
                                                                    "application/zip")})
@@ -206,7 +238,81 @@ def cmd_compare(args) -> None:
           (f"  ({g.note})" if g.note else ""))
 
 
+def cmd_regrade(args) -> None:
+    """Score a finished batch's output folder again under a new assignment and/or reference,
+    rendering nothing; prints whose score moved."""
+    from service.course import grading
+    from service.course.assignment import AssignmentError, load_assignment, shorthand
+    from service.course.regrade import regrade_folder
+    out = Path(args.output_dir)
+    if not (out / "report.json").is_file():
+        _fail([f"OUT_DIR: {out} holds no report.json (the output folder of paintfarm batch)"])
+    if args.assignment:
+        try:
+            assignment, _ = load_assignment(args.assignment)
+        except AssignmentError as err:
+            _fail([f"--assignment: {e}" for e in err.errors])
+    else:
+        assignment = shorthand(with_reference=True, pass_flip=args.pass_flip)
+    reference = None
+    if args.reference:
+        try:
+            reference = grading.load_reference(args.reference)
+        except grading.ReferenceImageError as err:
+            _fail([f"--reference: {err}"])
+    moved = regrade_folder(out, assignment, reference)
+    print(f"regrade: {len(moved)} scores moved; table in {out / 'moved.csv'}")
+    for m in moved:
+        print(f"  {m.student}: {m.old if m.old is not None else '-'} -> "
+              f"{m.new if m.new is not None else '-'} ({m.change:+g})")
+
+
+def cmd_autograder(args) -> None:
+    from service.course.assignment import AssignmentError
+    from service.course.autograder import build_gradescope_zip, build_prairielearn
+    try:
+        if args.platform == "prairielearn":
+            names = build_prairielearn(args.assignment, args.output, server=args.server,
+                                       token=args.token)
+            print(f"autograder: {args.output}/ ({', '.join(names)}): the question's tests/ "
+                  f"folder; entrypoint /grade/tests/run.sh")
+            return
+        names = build_gradescope_zip(args.assignment, args.output, server=args.server,
+                                     token=args.token, package=args.package)
+    except AssignmentError as err:
+        _fail([f"ASSIGNMENT: {e}" for e in err.errors])
+    print(f"autograder: {args.output} ({', '.join(names)}): upload it as the assignment's "
+          f"autograder on Gradescope")
+
+
 def add_parser(sub, scene_size_type) -> None:
+    r = sub.add_parser("regrade", help="score a finished batch again (new assignment, thresholds "
+                                       "or reference) without rendering")
+    r.add_argument("output_dir", help="OUT_DIR of paintfarm batch (rewritten in place)")
+    r.add_argument("--assignment", help="the new ASSIGNMENT.toml or .json")
+    r.add_argument("--reference", help="a new REF.exr: every image graded against it again")
+    r.add_argument("--pass-flip", type=float, dest="pass_flip",
+                   help="without --assignment: the flags' shorthand with this threshold")
+    r.set_defaults(func=cmd_regrade)
+
+    a = sub.add_parser("autograder", help="build an autograder zip for a course platform")
+    platforms = a.add_subparsers(dest="platform", required=True)
+    g = platforms.add_parser("gradescope", help="Gradescope's setup.sh + run_autograder zip")
+    g.add_argument("assignment", help="ASSIGNMENT.toml or .json")
+    g.add_argument("-o", "--output", default="autograder.zip")
+    g.add_argument("--server", help="grade on this paintfarm service instead of locally")
+    g.add_argument("--token", help="with --server: a staff token (kept in the zip)")
+    g.add_argument("--package", default="paintfarm",
+                   help="what setup.sh pip-installs (a version, a git URL or a wheel URL)")
+    g.set_defaults(func=cmd_autograder)
+    pl = platforms.add_parser("prairielearn", help="PrairieLearn's external grader: a question's "
+                                                   "tests/ folder with run.sh")
+    pl.add_argument("assignment", help="ASSIGNMENT.toml or .json")
+    pl.add_argument("-o", "--output", default="tests", help="the folder to write (the question's tests/)")
+    pl.add_argument("--server", help="grade on this paintfarm service instead of locally")
+    pl.add_argument("--token", help="with --server: a staff token (kept in the folder)")
+    pl.set_defaults(func=cmd_autograder)
+
     c = sub.add_parser("compare", help="grade one image against a reference (relMSE, FLIP, PSNR)")
     c.add_argument("image", help="IMAGE.exr")
     c.add_argument("reference", help="REF.exr")
@@ -228,6 +334,9 @@ def add_parser(sub, scene_size_type) -> None:
     b.add_argument("--pass-flip", type=float, dest="pass_flip",
                    help="FLIP at or below which a submission 'matches the reference'")
     b.add_argument("--name", help="the batch's name in the report")
+    b.add_argument("--assignment", help="ASSIGNMENT.toml or .json: budget, reference and weighted "
+                                        "tests (docs/batches.md); replaces the budget flags")
     b.add_argument("--server", help="URL of a running service: run the batch there")
+    b.add_argument("--token", help="with --server: a staff token (Authorization: Bearer)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_batch)

@@ -20,7 +20,7 @@ import threading
 import time
 import uuid
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -31,9 +31,11 @@ from tracer import (SceneError, check_file, compile_scene, parse_scene, sha256_f
                     write_durably)
 
 from service.course import grading
+from service.course.assignment import Assignment, scene_features
+from service.course.bias import bias_test
 
 from service.course import report
-from service.config import Settings
+from service.config import BIAS_BLOCK_PX, STUDENT_REFERENCE_SPP, Settings
 from service.jobs.manager import FINISHED, JobConflict, JobManager, JobNotFound, JobStatus
 from service.jobs.limits import scene_errors, scene_limits
 from service.course.report import SubmissionRow
@@ -72,6 +74,27 @@ class BatchOptions(BaseModel):
                                                                   "submission matches the reference")
     reference_job: str | None = Field(None, max_length=64,
                                       description="id of a job whose image is the reference")
+    assignment: Assignment | None = Field(None, description="weighted tests, budget and "
+                                          "reference (docs/assignment.schema.json); its budget "
+                                          "and seed replace the flags'")
+
+    def with_assignment(self, assignment: Assignment) -> "BatchOptions":
+        """These options with an assignment's budget, seed, name and job reference in force."""
+        b = assignment.budget
+        update = {k: v for k, v in (("spp", b.spp), ("size", b.size), ("time_limit_s", b.time_limit_s),
+                                    ("target_error", b.target_error)) if v is not None}
+        update.update(assignment=assignment, seed=assignment.seed)
+        if assignment.name and not self.name:
+            update["name"] = assignment.name
+        if assignment.reference and assignment.reference.job:
+            update["reference_job"] = assignment.reference.job
+        return self.model_copy(update=update)
+
+    @property
+    def own_scene(self) -> bool:
+        """Each submission hands in its own render; paintfarm renders its scene as the reference."""
+        a = self.assignment
+        return bool(a and a.reference and a.reference.own_scene)
 
     def size_cap(self) -> tuple[int, int] | None:
         if not self.size:
@@ -81,8 +104,9 @@ class BatchOptions(BaseModel):
 
 
 class Reference(BaseModel):
-    """Where a batch's reference image comes from: a file (kept in the batch folder) or a job."""
-    kind: Literal["file", "job"]
+    """Where a batch's reference image comes from: a file (kept in the batch folder), a job, or
+    each submission's own scene (own_scene: the submission's job is its reference)."""
+    kind: Literal["file", "job", "own_scene"]
     path: str | None = None
     job_id: str | None = None
 
@@ -163,15 +187,28 @@ class Prepared:
     errors: list[str]
     notes: list[str]
     warnings: list[str]
+    features: dict | None = None
+    #: The student's own render (own_scene assignments), copied with the submission.
+    student_image: Path | None = None
+
+
+#: A student's own render beside its scene: the first of these names found in the folder.
+STUDENT_IMAGE_NAMES = ("image.exr", "render.exr", "image.png", "render.png")
+
+
+def student_image(folder: Path | None) -> Path | None:
+    if folder is None:
+        return None
+    for name in STUDENT_IMAGE_NAMES:
+        if (folder / name).is_file():
+            return folder / name
+    found = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in (".exr", ".png"))
+    return found[0] if found else None
 
 
 def _plain(value):
     """An enum's value (the job record's statuses are enums; a report row holds words)."""
     return getattr(value, "value", value)
-
-
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not allowed (JSON has no NaN or Infinity)")
 
 
 def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepared:
@@ -188,12 +225,12 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
         return Prepared(None, [f"scene: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
                                f"{err.start})"], [], [])
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        # NaN and Infinity are read as numbers so that validation names their field, as /jobs
+        # does ("scene.objects[2].radius: must be a finite number"), not just the token.
+        data = json.loads(text)
     except json.JSONDecodeError as err:
         return Prepared(None, [f"scene: not valid JSON (line {err.lineno} column {err.colno}: "
                                f"{err.msg})"], [], [])
-    except ValueError as err:
-        return Prepared(None, [f"scene: {err}"], [], [])
     if not isinstance(data, dict):
         return Prepared(None, [f"scene: must be a JSON object, not {type(data).__name__}"], [], [])
     base = sub.scene_file.parent
@@ -204,10 +241,20 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
     notes = []
     data = scene.model_dump(mode="json")
     r = data["render"]
-    if options.spp is not None and r["spp"] > options.spp:
+    image_file = None
+    if options.own_scene:
+        # The job renders the reference of the student's scene: at the reference's spp, at the
+        # scene's own size (the student's image must be compared pixel for pixel).
+        image_file = student_image(sub.scene_file.parent)
+        if image_file is None:
+            return Prepared(None, ["submission: no render (expected image.exr, or image.png in "
+                                   "sRGB, beside the scene)"], [], [])
+        r["spp"] = options.spp or STUDENT_REFERENCE_SPP
+        notes.append(f"reference of the student's scene rendered at {r['spp']} spp")
+    elif options.spp is not None and r["spp"] > options.spp:
         notes.append(f"spp capped from {r['spp']} to {options.spp} (--spp {options.spp})")
         r["spp"] = options.spp
-    cap = options.size_cap()
+    cap = None if options.own_scene else options.size_cap()
     if cap and (r["width"] > cap[0] or r["height"] > cap[1]):
         w, h = _capped_size(r["width"], r["height"], cap)
         notes.append(f"size capped from {r['width']}x{r['height']} to {w}x{h} (--size {options.size})")
@@ -220,7 +267,8 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
     over = scene_limits(scene, settings)
     if over:
         return Prepared(None, over, notes, [])
-    return Prepared(scene, [], notes, list(compile_scene(scene).warnings))
+    return Prepared(scene, [], notes, list(compile_scene(scene).warnings), scene_features(scene),
+                    image_file)
 
 
 def thumbnail(image: np.ndarray) -> np.ndarray:
@@ -280,7 +328,9 @@ class BatchManager:
             job_id = _job_id(batch_id, sub.student, 0)
             rows.append(SubmissionRow(student=sub.student, status="queued", job_id=job_id,
                                       notes=prep.notes, warnings=prep.warnings,
-                                      width=prep.scene.render.width, height=prep.scene.render.height))
+                                      width=prep.scene.render.width, height=prep.scene.render.height,
+                                      features=prep.features,
+                                      student_image=prep.student_image is not None))
             jobs.append((sub, prep, job_id))
         record = BatchRecord(id=batch_id, name=options.name or f"batch {batch_id}", owner=owner,
                              created_at=time.time(), options=options, reference=reference,
@@ -321,6 +371,8 @@ class BatchManager:
 
     def _reference(self, batch_id: str, root: Path, options: BatchOptions, reference_file,
                    reference_scene, owner: str | None) -> Reference | None:
+        if options.own_scene:
+            return Reference(kind="own_scene")
         if reference_file is not None:
             try:
                 image = grading.load_reference(reference_file)
@@ -450,11 +502,39 @@ class BatchManager:
                 batch.replace_row(SubmissionRow(student=student, status="queued", job_id=job_id,
                                                 notes=prep.notes, warnings=prep.warnings,
                                                 width=prep.scene.render.width,
-                                                height=prep.scene.render.height))
+                                                height=prep.scene.render.height,
+                                                features=prep.features,
+                                                student_image=prep.student_image is not None))
                 self._persist(batch)
                 self._submit_job(batch, student, prep, job_id)
             self._changed(batch)
         return batch
+
+    def regrade(self, batch_id: str, assignment: Assignment) -> list:
+        """Score a finished batch again under another assignment (tests, points, thresholds),
+        rendering nothing; returns whose score moved (service.course.regrade.Moved)."""
+        from service.course import regrade
+        batch = self.get(batch_id)
+        with batch.lock:
+            rec = batch.record
+            if rec.status not in ("done", "canceled"):
+                raise JobConflict(f"batch {batch_id} is still {rec.status}: regrade it once done")
+            new_rows, moved, _ = regrade.rescore(rec.rows, assignment)
+            for old, row in zip(rec.rows, new_rows):
+                if row != old and row.student in rec.written:
+                    folder = report.student_dirname(row.student)
+                    regrade.write_student_files(Path(rec.out_dir) / folder, row, assignment)
+                    # The files changed on purpose: keep their new checksums (else the next
+                    # start would take them for damaged ones).
+                    self._keep_checksums(batch, [
+                        Path(rec.out_dir) / name for name in rec.files
+                        if name.startswith(folder + "/") and (Path(rec.out_dir) / name).is_file()])
+            rec.rows = new_rows
+            rec.options = rec.options.model_copy(update={"assignment": assignment})
+            self._changed(batch)
+            self._write_report(batch)
+            regrade.write_moved(Path(rec.out_dir) / "moved.csv", moved)
+        return moved
 
     def shutdown(self, timeout_s: float | None = None) -> None:
         """Stop watching within timeout_s (settings.stop_deadline_s): what was written stays."""
@@ -513,8 +593,12 @@ class BatchManager:
     def _write_report(self, batch: Batch) -> None:
         rec = batch.record
         self._ensure_thumbnails(batch)
+        self._integrity(batch)
         written = report.write_report(rec.out_dir, rec.rows, batch.thumbs, title=rec.name,
-                                      options=self.options_view(batch))
+                                      options=self.options_view(batch),
+                                      max_score=report.assignment_of(
+                                          rec.options.assignment, with_reference=rec.reference is not None,
+                                          pass_flip=rec.options.pass_flip).max_score)
         self._keep_checksums(batch, written)
         batch.report_version = batch.version
         self._persist(batch)
@@ -553,6 +637,21 @@ class BatchManager:
         if bad_students or bad_report:
             self._persist(batch)
 
+    def _integrity(self, batch: Batch) -> None:
+        """Each row's integrity hints, from the scenes as rendered and the thumbnails."""
+        from service.course import integrity
+        rec = batch.record
+        scenes = {}
+        for row in rec.rows:
+            path = Path(rec.out_dir) / report.student_dirname(row.student) / "scene.json"
+            if row.student in rec.written and path.is_file():
+                try:
+                    scenes[row.student] = json.loads(path.read_text(encoding="utf-8"))
+                except ValueError:
+                    continue
+        hints = integrity.find(scenes, {s: t for s, t in batch.thumbs.items() if t is not None})
+        rec.rows = [r.model_copy(update={"integrity": hints.get(r.student, [])}) for r in rec.rows]
+
     def options_view(self, batch: Batch) -> dict:
         o = batch.record.options.model_dump()
         o["reference"] = batch.record.reference is not None
@@ -570,14 +669,16 @@ class BatchManager:
                     batch.thumbs[student] = None
 
     def _write_row(self, batch: Batch, row: SubmissionRow, image, scene: dict | None,
-                   grade=None) -> None:
+                   grade=None, reference=None) -> None:
         rec = batch.record
         with_ref = rec.reference is not None
         row = report.score(report.apply_grade(row, grade), with_reference=with_ref,
-                           pass_flip=rec.options.pass_flip)
+                           pass_flip=rec.options.pass_flip, assignment=rec.options.assignment)
         folder = report.student_dirname(row.student)
         written = report.write_submission(Path(rec.out_dir) / folder, row, image, scene, grade,
-                                          with_reference=with_ref, pass_flip=rec.options.pass_flip)
+                                          with_reference=with_ref, pass_flip=rec.options.pass_flip,
+                                          assignment=rec.options.assignment,
+                                          reference=reference if grade is not None else None)
         rec.files = {k: v for k, v in rec.files.items() if not k.startswith(folder + "/")}
         self._keep_checksums(batch, written)
         batch.replace_row(row)
@@ -615,6 +716,8 @@ class BatchManager:
         ref = batch.record.reference
         if ref is None:
             return True, None
+        if ref.kind == "own_scene":
+            return True, None   # each submission's job is its own reference (_grade_own)
         if batch.id in self._references:
             return True, self._references[batch.id]
         if ref.kind == "file":
@@ -650,12 +753,25 @@ class BatchManager:
                 if job.status in FINISHED and ready:
                     image = self.jobs.film_image(job.id)
                     grade = None
-                    if ref_image is not None and image is not None and job.status == JobStatus.done:
+                    if rec.reference is not None and rec.reference.kind == "own_scene":
+                        image, grade, note = self._grade_own(batch, row.student, job,
+                                                             image)
+                        if note:
+                            live = live.model_copy(update={"notes": live.notes + [note]})
+                        if grade is not None and grade.bias is not None:
+                            live = live.model_copy(update={
+                                "bias_unbiased": grade.bias.unbiased,
+                                "bias_summary": grade.bias.summary()})
+                    elif ref_image is not None and image is not None and job.status == JobStatus.done:
                         grade = grading.grade(image, ref_image)
                     elif rec.reference is not None and job.status == JobStatus.done:
                         live = live.model_copy(update={"notes": live.notes + [
                             "not graded: the reference image is not available"]})
-                    self._write_row(batch, live, image, job.scene.model_dump(mode="json"), grade)
+                    reference = ref_image
+                    if rec.reference is not None and rec.reference.kind == "own_scene":
+                        reference = self.jobs.film_image(job.id)
+                    self._write_row(batch, live, image, job.scene.model_dump(mode="json"), grade,
+                                    reference)
                     changed = True
                 elif live != row:
                     batch.replace_row(live)
@@ -672,6 +788,31 @@ class BatchManager:
                 if rec.status == "queued":
                     rec.status = "running"
                 self._changed(batch)
+
+    def _grade_own(self, batch: Batch, student: str, job, reference):
+        """A student's own render against its scene's reference (the job's film): (the image to
+        show, the grade with its bias test, a note). The image shown is the student's."""
+        path = student_image(self._scene_dir(batch, student))
+        if path is None:
+            return None, None, "not graded: the student's render is missing"
+        try:
+            image = grading.load_reference(path)
+        except (grading.ReferenceImageError, OSError, ValueError) as err:
+            return None, None, f"not graded: {err}".replace("reference: ", "render: ", 1)
+        variance = self.jobs.film_variance(job.id)
+        if reference is None or variance is None or job.status != JobStatus.done:
+            return image, None, "not graded: the reference of the scene did not finish"
+        grade = grading.grade(image, reference)
+        if image.shape != reference.shape:
+            return image, grade, (f"bias not tested: the render is {image.shape[1]}x"
+                                  f"{image.shape[0]}, its scene {reference.shape[1]}x"
+                                  f"{reference.shape[0]}")
+        var, independent = variance
+        block = BIAS_BLOCK_PX * BIAS_BLOCK_PX
+        spp = job.scene.render.spp
+        dof = block * max(spp - 1, 1) if independent else block
+        result = bias_test(image, reference, var, reference_dof=dof)
+        return image, replace(grade, bias=result), None
 
     @staticmethod
     def _row_from_job(row: SubmissionRow, job) -> SubmissionRow:

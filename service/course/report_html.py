@@ -43,8 +43,11 @@ img.flipmap { width: 64px; height: 64px; display: block; margin: 0.3em 0 0 auto;
 .status-queued, .status-running { background: #466ebe; }
 td.details { min-width: 16em; max-width: 30em; }
 ul { margin: 0.2em 0 0; padding-left: 1.2em; overflow-wrap: anywhere; }
-ul.errors { color: #a01020; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
+ul.errors { color: #a01020; } ul.integrity { color: #6a3d9a; } ul.warnings { color: #8a5a00; } ul.notes { color: #444; }
 table.options td:first-child { font-family: monospace; }
+ul.tests { list-style: none; padding-left: 0; } ul.tests pre { margin: 0 0 0.3em; white-space: pre-wrap; font-size: 0.85em; }
+li.test-passed b { color: #1e6b3f; } li.test-failed b { color: #a01020; } .vis { color: #666; font-size: 0.8em; }
+img.biasmap { width: 64px; height: 64px; display: block; margin: 0.3em 0 0 auto; }
 """
 
 # Sorts the table by a clicked column: reads each cell's data-sort (numbers where the column is
@@ -116,6 +119,17 @@ def _list(kind: str, items: list[str]) -> str:
     return f'<ul class="{kind}">' + "".join(f"<li>{e(item)}</li>" for item in items) + "</ul>"
 
 
+def _tests(row: "SubmissionRow") -> str:
+    """Every test of the assignment: its points and its output (the student's results.json)."""
+    if not row.tests:
+        return ""
+    items = "".join(
+        f'<li class="test-{e(t["status"])}"><b>{e(t["name"])}</b> {e(format(t["score"], "g"))}'
+        f'/{e(format(t["max_score"], "g"))} <span class="vis">({e(t["visibility"])})</span>'
+        f'<pre>{e(t["output"])}</pre></li>' for t in row.tests)
+    return f'<ul class="tests">{items}</ul>'
+
+
 def _folder(row: "SubmissionRow") -> str:
     """The student's folder as a relative URL (report.student_dirname, percent-encoded)."""
     from service.course.report import student_dirname
@@ -127,12 +141,14 @@ def _links(row: "SubmissionRow", has_image: bool) -> str:
     folder = _folder(row)
     names = (["image.png", "image.exr"] if has_image else []) + \
         (["scene.json"] if row.status != "invalid" else []) + \
-        (["flip.png"] if row.flip is not None else []) + ["results.json"]
+        (["flip.png"] if row.flip is not None else []) + \
+        (["bias.png"] if row.bias_unbiased is not None else []) + ["results.json"]
     return '<div class="links">' + "".join(
         f'<a href="{e(folder)}/{name}">{name}</a>' for name in names) + "</div>"
 
 
-def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | None) -> str:
+def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | None,
+         bias_map: np.ndarray | None = None) -> str:
     try:
         picture = thumbnail(image) if image is not None else placeholder(row)
     except Exception:
@@ -149,7 +165,11 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
             # The student's errors, warnings and notes go under the name: read with it, and the
             # table stays narrow enough for a laptop's screen.
             details = (_list("errors", row.errors) + _list("warnings", row.warnings)
-                       + _list("notes", row.notes))
+                       + _list("notes", row.notes) + _list("integrity", row.integrity)
+                       + _tests(row))
+            if bias_map is not None:   # where the student's render is biased, at a glance
+                details += (f'<a href="{e(_folder(row))}/bias.png"><img class="biasmap" '
+                            f'alt="bias map" src="{_png_uri(thumbnail(bias_map))}"></a>')
             cells.append(f'<td class="details" data-sort="{e(row.student)}"><div class="student">'
                          f'{e(row.student)}</div>{_links(row, image is not None)}{details}</td>')
         elif header == "status":
@@ -176,6 +196,18 @@ def _row(row: "SubmissionRow", image: np.ndarray | None, flip_map: np.ndarray | 
     return "<tr>" + "".join(cells) + "</tr>"
 
 
+def _integrity(rows: list["SubmissionRow"]) -> str:
+    """The integrity section: hints to look at, never a verdict."""
+    flagged = [r for r in rows if r.integrity]
+    if not flagged:
+        return ('<h2>Integrity</h2><p>No submission is a copy or near copy of another or of an '
+                'example scene, and no two renders match more closely than noise allows.</p>')
+    items = "".join(f'<li><span class="student">{e(r.student)}</span>{_list("notes", r.integrity)}'
+                    f'</li>' for r in flagged)
+    return ('<h2>Integrity</h2><p>Hints to look at, never a verdict on their own: students may '
+            f'start from the same example scene.</p><ul class="integrity">{items}</ul>')
+
+
 def _options(options: dict) -> str:
     lines = []
     for key, value in options.items():
@@ -185,10 +217,12 @@ def _options(options: dict) -> str:
 
 
 def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | None], *,
-                title: str, options: dict, flip_maps: dict[str, np.ndarray] | None = None) -> str:
+                title: str, options: dict, flip_maps: dict[str, np.ndarray] | None = None,
+                bias_maps: dict[str, np.ndarray] | None = None) -> str:
     """The page. thumbnails as for the contact sheet; flip_maps (uint8 FLIP error maps by
     student) are shown under the FLIP figures."""
     flip_maps = flip_maps or {}
+    bias_maps = bias_maps or {}
     from service.course.report import counts
     number = ' data-type="number"'
     heads = "".join(
@@ -198,8 +232,8 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
         for header, _, numeric in _COLUMNS)
     tally = "".join(f'<span class="badge status-{e(status)}">{e(status)} {n}</span>'
                     for status, n in counts(rows).items() if n)
-    body = "\n".join(_row(row, thumbnails.get(row.student), flip_maps.get(row.student))
-                     for row in rows)
+    body = "\n".join(_row(row, thumbnails.get(row.student), flip_maps.get(row.student),
+                          bias_maps.get(row.student)) for row in rows)
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -220,6 +254,7 @@ def report_html(rows: list["SubmissionRow"], thumbnails: dict[str, np.ndarray | 
 {body}
 </tbody>
 </table>
+{_integrity(rows)}
 <h2>Options</h2>
 {_options(options)}
 <script>{_SCRIPT}</script>
