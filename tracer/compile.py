@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import constants as C
+from . import embree
 from .bvh import build_bvh
 from .kernels import codes
 from .meshes import degenerate
@@ -43,10 +44,11 @@ class Features:
     triangles: bool = False
     bvh: bool = False  # spheres and triangles through a BVH rather than the linear loop
     triangle_lights: bool = False  # lights chosen by power (emissive triangles among them)
+    embree: bool = False  # triangles through Embree (tracer.embree); the BVH then holds spheres only
 
     def tag(self) -> str:
         names = {"spheres": "s", "planes": "p", "diffuse": "d", "mirror": "m", "glass": "g",
-                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l"}
+                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l", "embree": "E"}
         return "".join(c if getattr(self, n) else "_" for n, c in names.items())
 
 
@@ -166,7 +168,22 @@ def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive):
     return lights, sphere_light, tri_light, cdf, prob, area
 
 
-def compile_scene(scene: Scene) -> CompiledScene:
+def triangle_backend(tris: np.ndarray, backend: str | None = None) -> str:
+    """'embree' or 'bvh' for these triangles: Embree where this process loads it and float32 keeps
+    their precision (tracer.embree.precision_problem); backend forces one ('bvh' always works)."""
+    if backend not in (None, "embree", "bvh"):
+        raise ValueError("backend: must be 'embree', 'bvh' or None")
+    if backend == "bvh" or len(tris) == 0:
+        return "bvh"
+    if backend == "embree":
+        if not embree.available():
+            raise embree.EmbreeUnavailable(embree.describe())
+        return "embree"
+    return "embree" if embree.available() and embree.precision_problem(tris) is None else "bvh"
+
+
+def compile_scene(scene: Scene, backend: str | None = None) -> CompiledScene:
+    """backend: what triangles trace through, 'embree' or 'bvh' (None: triangle_backend decides)."""
     r = scene.render
     materials: list = []
     index: dict[int, int] = {}
@@ -202,11 +219,14 @@ def compile_scene(scene: Scene) -> CompiledScene:
     lights, sphere_light, tri_light, light_cdf, light_prob, light_area = _lights(
         sphere_arr, sphere_mat, tris, tri_mat, emission, emissive)
 
-    # Spheres and triangles through a BVH once there are enough of them (planes stay outside).
-    bounded = len(spheres) + len(tris)
+    # Spheres and triangles through a BVH once there are enough of them (planes stay outside);
+    # with Embree, triangles are Embree's and the BVH holds spheres alone.
+    use_embree = triangle_backend(tris, backend) == "embree"
+    bvh_tris = tris[:0] if use_embree else tris
+    bounded = len(spheres) + len(bvh_tris)
     use_bvh = bounded >= C.BVH_MIN_OBJECTS
     if use_bvh:
-        t3 = tris.reshape(-1, 3, 3)
+        t3 = bvh_tris.reshape(-1, 3, 3)
         lo = np.concatenate([sphere_arr[:, :3] - sphere_arr[:, 3:], t3.min(axis=1)])
         hi = np.concatenate([sphere_arr[:, :3] + sphere_arr[:, 3:], t3.max(axis=1)])
         bvh = build_bvh(lo, hi)
@@ -220,7 +240,7 @@ def compile_scene(scene: Scene) -> CompiledScene:
         diffuse=codes.MAT_DIFFUSE in present, mirror=codes.MAT_MIRROR in present,
         glass=codes.MAT_GLASS in present, emission=bool(emissive.any()),
         nee=r.integrator == "nee" and len(lights) > 0 and codes.MAT_DIFFUSE in present,
-        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights)
+        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights, embree=use_embree)
 
     ip = np.zeros(codes.N_INT_PARAMS, dtype=np.int64)
     ip[codes.I_WIDTH], ip[codes.I_HEIGHT] = r.width, r.height
@@ -243,7 +263,9 @@ def compile_scene(scene: Scene) -> CompiledScene:
     dropped_warning = (f"dropped {dropped} degenerate triangles (zero area or NaN)" if dropped else None)
     fparams = _camera(scene)
     geometry = (sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
-                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh)
+                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh,
+                embree.frame(tris) if use_embree else np.zeros(0),
+                np.zeros(embree.HANDLE_SIZE if use_embree else 0, dtype=np.int64))
     mats = (kinds, albedo, emission, ior, fresnel, emissive)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,

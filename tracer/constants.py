@@ -131,3 +131,33 @@ ADAPTIVE_FLOOR_FRACTION = 0.25
 #: Room 256^2, 40 spp, z of the caustic quadrant's mean against Mitsuba (seeds 0, 1): uniform
 #: -0.6, -0.6; blocks of 32: -0.6, -1.9; 16: -1.4, -2.4; 8: -5.5, -6.6 (README, "Adaptive sampling").
 ADAPTIVE_BLOCK_SIZE = 32
+
+# --- Embree (tracer.embree builds, tracer.kernels.embree traces) ----------------------------------
+#: Environment variable that turns the Embree backend off ("off", "0", "false", "no"): triangles
+#: then trace through the float64 BVH. Also how a broken install is simulated in the tests.
+EMBREE_ENV = "PAINTFARM_EMBREE"
+#: Environment variable naming a libembree4 to load instead of the one inside the embreex wheel.
+EMBREE_LIBRARY_ENV = "PAINTFARM_EMBREE_LIBRARY"
+#: Embree scenes a process keeps (the least recently used is released first): the same number as
+#: the compiled scenes a worker keeps (workers.task.SCENE_CACHE_SIZE).
+EMBREE_SCENES_KEPT = 4
+#: A ray leaving a surface starts this far along itself, relative to the mesh's extent (its
+#: largest rebased coordinate): 2^-17 is 128 float32 ulps of the extent, above the float32
+#: rounding of Embree's hit distances, so the surface the ray leaves is not found again at
+#: t ~ 0, and it scales with the mesh, so it holds at any scale (tests/tracer/test_embree.py
+#: measures the self-hits it leaves: none). A concave neighbour nearer than this is skipped: a
+#: gap of 1e-5 of the mesh's size in a corner.
+EMBREE_TNEAR_REL = 2.0 ** -17
+#: The box a ray is clipped to before it is handed to Embree (so a float32 origin far from the
+#: mesh does not round its direction off target) is enlarged by this fraction of the extent.
+EMBREE_BOX_MARGIN_REL = 2.0 ** -10
+#: Embree's answer is checked in float64; a hit rejected there (the surface the ray leaves, or
+#: behind the origin in float64) is searched past up to this many times.
+EMBREE_MAX_RETRIES = 4
+#: Meshes whose shortest triangle edge is below this fraction of the extent trace through the
+#: float64 BVH: float32 (24 bits) resolves such a triangle with fewer than ~16 steps per edge.
+EMBREE_MIN_EDGE_REL = 2.0 ** -20
+#: Extents outside [2^-60, 2^60] trace through the float64 BVH: float32 squares of them would
+#: leave its normal range (Embree drops coordinates above ~1.8e18 without an error).
+EMBREE_MIN_EXTENT = 2.0 ** -60
+EMBREE_MAX_EXTENT = 2.0 ** 60

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from .compile import CompiledScene
+from .embree import attach
 from .specialise import kernel_module
 
 
@@ -24,5 +25,5 @@ def closest_hits(scene: CompiledScene, origins, directions, bvh: bool | None = N
         features = dataclasses.replace(features, bvh=bvh)
     t = np.empty(len(o))
     ids = np.empty(len(o), dtype=np.int64)
-    kernel_module(features).closest_hits(scene.geometry, o, d, t, ids)
+    kernel_module(features).closest_hits(attach(scene), o, d, t, ids)
     return t, ids

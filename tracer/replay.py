@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .compile import CompiledScene
+from .embree import attach
 from .specialise import kernel_module
 
 MATERIAL_NAMES = {0: "diffuse", 1: "mirror", 2: "glass"}
@@ -51,7 +52,7 @@ def replay(scene: CompiledScene, x: int, y: int, sample: int, max_vertices: int 
         raise ValueError("sample: must be >= 0")
     module = kernel_module(scene.features)
     log = np.full((max_vertices, module.LOG_FIELDS), np.nan)
-    value, rays = module.replay_sample(scene.fparams, scene.iparams, scene.geometry,
+    value, rays = module.replay_sample(scene.fparams, scene.iparams, attach(scene),
                                        scene.materials, x, y, sample, log)
     vertices = [Vertex(int(row[0]), int(row[1]), float(row[2]), tuple(row[3:6]),
                        MATERIAL_NAMES.get(int(row[6]), "?"), tuple(row[7:10]), tuple(row[10:13]))

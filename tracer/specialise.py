@@ -26,7 +26,8 @@ TEMPLATE = Path(__file__).parent / "kernels" / "integrator.py"
 _FEATURE_BLOCK = re.compile(r"# --- features:.*?# --- end features ---", re.S)
 _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFFUSE",
           "mirror": "HAS_MIRROR", "glass": "HAS_GLASS", "emission": "HAS_EMISSION", "nee": "HAS_NEE",
-          "triangles": "HAS_TRIANGLES", "bvh": "HAS_BVH", "triangle_lights": "HAS_TRIANGLE_LIGHTS"}
+          "triangles": "HAS_TRIANGLES", "bvh": "HAS_BVH", "triangle_lights": "HAS_TRIANGLE_LIGHTS",
+          "embree": "HAS_EMBREE"}
 _loaded: dict[Features, object] = {}
 _loading = threading.Lock()  # one import (and compile) of a variant at a time per process
 

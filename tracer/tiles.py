@@ -16,6 +16,7 @@ import numpy as np
 
 from . import constants as C
 from .compile import CompiledScene
+from .embree import attach
 from .specialise import mark_ready, tile_kernel
 
 
@@ -117,6 +118,7 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
     taken = np.empty((h, w), dtype=np.int64)
     ray_cost = np.zeros((h, w))
     kernel = tile_kernel(scene.features)
+    geometry = attach(scene)  # this process's Embree scene, built once per scene key
     rays = invalid = 0
     kept: list[tuple[int, int, int]] = []
     t0 = time.perf_counter()
@@ -126,7 +128,7 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         sub = state if r == rect else TileState(*(np.ascontiguousarray(a[ys, xs]) for a in (
             state.sum_a, state.sum_b, state.sum_sq, state.count)))
         records = np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64)
-        part_rays, part_invalid = kernel(scene.fparams, scene.iparams, scene.geometry,
+        part_rays, part_invalid = kernel(scene.fparams, scene.iparams, geometry,
                                          scene.materials, r.x0, r.y0, r.w, r.h, s, n,
                                          sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
         if sub is not state:

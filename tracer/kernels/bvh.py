@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from .. import constants as C
+from .embree import SCRATCH_WORDS
 from .jit import kernel
 from .shapes import sphere_distance
 from .triangles import triangle_distance
@@ -38,16 +39,16 @@ def box_hit(bounds, node, o, inv, t_max):
 def with_stack(geometry):
     """geometry with a traversal stack appended: allocated once per kernel call, not per ray
     (with an allocation per ray the 1k-triangle scene of bench/scaling.py traced ~1.3x fewer
-    rays/s)."""
-    return geometry + (np.empty(C.BVH_STACK, dtype=np.int64),)
+    rays/s). Its tail holds Embree's RTCRayHit (kernels.embree)."""
+    return geometry + (np.empty(C.BVH_STACK + SCRATCH_WORDS, dtype=np.int64),)
 
 
 @kernel
 def bvh_closest(geometry, o, d, leaving, inward, frame):
-    """(t, id) of the closest sphere or triangle hit, id -1 on a miss. geometry[15] is the
+    """(t, id) of the closest sphere or triangle hit, id -1 on a miss. geometry[17] is the
     traversal stack (with_stack)."""
     spheres, tris = geometry[0], geometry[6]
-    bounds, nodes, prims, stack = geometry[12], geometry[13], geometry[14], geometry[15]
+    bounds, nodes, prims, stack = geometry[12], geometry[13], geometry[14], geometry[17]
     ns = spheres.shape[0]
     t_best = INF
     hit = -1

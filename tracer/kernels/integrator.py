@@ -12,6 +12,7 @@ Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``)
               triangles[nt, 9] = three vertices; triangle_material[nt]; triangle_light[nt];
               light_cdf[nl], light_probability[nl] (choice by power), light_area[nl];
               bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh);
+              embree_frame[10], embree_handles[3] (tracer.embree; empty without Embree);
               inside the kernels also the BVH traversal stack, appended by with_stack)
   materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
 Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
@@ -26,6 +27,7 @@ from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, 
 from .camera import camera_direction
 from .jit import kernel
 from .bvh import bvh_closest, with_stack
+from .embree import embree_closest, embree_occluded
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
 from .sampling import pixel_key, sample_dim, sample_key
 from .shapes import plane_distance, sphere_distance
@@ -43,6 +45,7 @@ HAS_NEE = True
 HAS_TRIANGLES = True
 HAS_BVH = True
 HAS_TRIANGLE_LIGHTS = True
+HAS_EMBREE = True
 # --- end features ---
 
 INF = math.inf
@@ -58,7 +61,8 @@ def closest_hit(geometry, o, d, leaving, inward):
     ``leaving`` is the surface the ray starts on. Every shape is convex or flat, so a ray cannot
     meet the surface it leaves again, except a sphere it enters, and then only at the far root.
     Skipping that surface instead of requiring t > epsilon is what keeps self-intersection away
-    at any scale.
+    at any scale. With Embree (HAS_EMBREE) triangles are its: kernels.embree says how it keeps
+    float64's answer.
     """
     spheres, planes, tris = geometry[0], geometry[3], geometry[6]
     ns = spheres.shape[0]
@@ -74,7 +78,7 @@ def closest_hit(geometry, o, d, leaving, inward):
                 if t > 0.0 and t < t_best:
                     t_best = t
                     hit = i
-        if HAS_TRIANGLES:
+        if HAS_TRIANGLES and not HAS_EMBREE:
             frame = ray_frame(d)
             for k in range(nt):
                 if ns + k == leaving:
@@ -91,6 +95,11 @@ def closest_hit(geometry, o, d, leaving, inward):
             if t < t_best:
                 t_best = t
                 hit = ns + nt + j
+    if HAS_EMBREE:
+        t, k = embree_closest(geometry, o, d, leaving, t_best)
+        if t < t_best or (t == t_best and k < hit):
+            t_best = t
+            hit = k
     return t_best, hit
 
 
@@ -103,6 +112,8 @@ def light_visible(geometry, o, d, leaving, inward, target):
     keeps the lower id on a tie), and it skips the same surfaces as closest_hit. (In the room
     most shadow rays reach the light, so the early stop gains little there; it pays where
     occluders are many.)"""
+    if HAS_EMBREE:
+        return embree_visible(geometry, o, d, leaving, inward, target)
     if HAS_BVH:
         # The BVH's traversal order decides which hits it meets first; keep its closest hit.
         return closest_hit(geometry, o, d, leaving, inward)[1] == target
@@ -145,6 +156,43 @@ def light_visible(geometry, o, d, leaving, inward, target):
                     visible = False
             j += 1
     return visible
+
+
+@kernel
+def embree_visible(geometry, o, d, leaving, inward, target):
+    """light_visible with triangles in Embree: spheres and planes decide in float64 as in
+    closest_hit, then one rtcOccluded1 up to the target tells whether a triangle comes first
+    (the same answer as closest_hit(...)[1] == target but where Embree's float32 puts a triangle
+    within its rounding of the target's distance)."""
+    spheres, planes = geometry[0], geometry[3]
+    ns = spheres.shape[0]
+    nt = geometry[6].shape[0]
+    t_best = INF
+    hit = -1
+    if HAS_BVH:
+        t_best, hit = bvh_closest(geometry, o, d, leaving, inward, ray_frame(d))
+    elif HAS_SPHERES:
+        for i in range(ns):
+            t = sphere_distance(spheres, i, o, d, leaving, inward)
+            if t > 0.0 and t < t_best:
+                t_best = t
+                hit = i
+    if HAS_PLANES:
+        for j in range(planes.shape[0]):
+            if ns + nt + j != leaving:
+                t = plane_distance(planes[j, 0], planes[j, 1], planes[j, 2], planes[j, 3], o, d)
+                if t < t_best:
+                    t_best = t
+                    hit = ns + nt + j
+    if target < ns:
+        t_target = t_best
+        visible = hit == target
+    else:
+        t_target = triangle_distance(geometry[6], target - ns, o, ray_frame(d))
+        if not t_target < INF or target == leaving:
+            return closest_hit(geometry, o, d, leaving, inward)[1] == target
+        visible = t_target < t_best or (t_target == t_best and target < hit)
+    return visible and not embree_occluded(geometry, o, d, t_target)
 
 
 @kernel

@@ -1,0 +1,201 @@
+"""Triangles through Embree 4 from inside the kernel: rtcIntersect1 / rtcOccluded1 per ray.
+
+tracer.embree builds the scene and hands the kernel geometry[16] = (RTCScene, address of
+rtcIntersect1, address of rtcOccluded1) as int64 values. The call goes through an intrinsic that
+takes the function's address as a runtime argument, so nothing process-specific is baked into
+the compiled code and cache=True reloads it in a process that maps the library elsewhere (a
+ctypes function used as a global is refused by the cache as a "dynamic global"; an address held
+in a module-level int is frozen as a constant and crashes the next process).
+
+The RTCRayHit (96 bytes, 16-aligned: ray 48, hit 48) lives in the tail of the traversal stack
+(with_stack), so it is allocated once per kernel call, per thread. geomID / instID are set to
+RTC_INVALID_GEOMETRY_ID and the mask to all ones before every call, as Embree requires.
+
+Precision: the ray is moved into the scene's rebased frame in float64 (geometry[15], see
+tracer.embree.frame) and clipped to the triangles' box before it is rounded to float32, so its
+origin is within the mesh's extent and float32 errors are relative to the mesh, not to where it
+sits in the world. Embree decides which triangle; the distance is computed again in float64 on
+that triangle with the watertight test (tracer.kernels.triangles), or, where float32 and float64
+disagree about an edge the ray grazes, as the distance to the triangle's plane (the neighbour
+across the edge lies in the same plane to rounding). Self-intersection: the ray's tnear is
+EMBREE_TNEAR_REL of the mesh's extent (a relative offset, so it holds at any scale) and a hit on
+the surface the ray leaves, or behind its origin in float64, is searched past.
+"""
+import math
+
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from .. import constants as C
+from .jit import kernel
+from .triangles import ray_frame, triangle_distance
+from .vec import cross, dot, sub
+
+INF = math.inf
+#: RTC_INVALID_GEOMETRY_ID and an all-ones ray mask.
+INVALID_ID = 0xFFFFFFFF
+#: Byte offsets in RTCRayHit (rtcore_ray.h).
+ORG, TNEAR, DIR, TIME, TFAR, MASK, RAY_ID, FLAGS = 0, 12, 16, 28, 32, 36, 40, 44
+PRIM_ID, GEOM_ID, INST_ID, INST_PRIM_ID = 68, 72, 76, 80
+#: int64 words appended to the traversal stack for the RTCRayHit (96 bytes + 16 for alignment).
+SCRATCH_WORDS = 14
+
+
+def _void_call(n_args):
+    """An intrinsic calling the void C function at a runtime address with n_args pointers and a
+    trailing NULL (Embree's optional RTCIntersectArguments / RTCOccludedArguments)."""
+    @intrinsic
+    def call(typingctx, fn, a, b):
+        sig = types.void(fn, a, b)
+
+        def codegen(context, builder, signature, args):
+            i8p = ir.IntType(8).as_pointer()
+            fnty = ir.FunctionType(ir.VoidType(), [i8p] * (n_args + 1))
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(args[1], i8p), builder.inttoptr(args[2], i8p),
+                             ir.Constant(i8p, None)])
+            return context.get_dummy_value()
+        return sig, codegen
+    return call
+
+
+call_embree = _void_call(2)
+
+
+def _store(llty, nbty):
+    @intrinsic
+    def store(typingctx, addr, value):
+        def codegen(context, builder, signature, args):
+            v = context.cast(builder, args[1], signature.args[1], nbty)
+            builder.store(v, builder.inttoptr(args[0], llty.as_pointer()))
+            return context.get_dummy_value()
+        return types.void(addr, value), codegen
+    return store
+
+
+def _load(llty, nbty):
+    @intrinsic
+    def load(typingctx, addr):
+        def codegen(context, builder, signature, args):
+            return builder.load(builder.inttoptr(args[0], llty.as_pointer()))
+        return nbty(addr), codegen
+    return load
+
+
+store_f32 = _store(ir.FloatType(), types.float32)
+store_u32 = _store(ir.IntType(32), types.uint32)
+load_f32 = _load(ir.FloatType(), types.float32)
+load_u32 = _load(ir.IntType(32), types.uint32)
+
+
+@kernel
+def rayhit_address(stack):
+    """The 16-aligned RTCRayHit in the stack's tail (with_stack)."""
+    base = stack.ctypes.data + 8 * C.BVH_STACK
+    return (base + 15) & ~15
+
+
+@kernel
+def clip(fr, o, d, t_max):
+    """(ray origin in the rebased frame, where the ray enters the triangles' box, where it leaves
+    it or t_max if sooner); entry > exit when it misses the box."""
+    r = (o[0] - fr[0], o[1] - fr[1], o[2] - fr[2])
+    t0 = 0.0
+    t1 = t_max
+    for a in range(3):
+        inv = 1.0 / d[a]
+        tn = (fr[3 + a] - r[a]) * inv
+        tf = (fr[6 + a] - r[a]) * inv
+        if tn > tf:
+            tn, tf = tf, tn
+        t0 = tn if tn > t0 else t0  # NaN (a zero component in the slab's plane) keeps t0
+        t1 = tf if tf < t1 else t1
+    return r, t0, t1
+
+
+@kernel
+def write_ray(ray, r, d, start, tnear, tfar):
+    """Fill the RTCRayHit at address ray: origin r + start d (float64, then rounded)."""
+    store_f32(ray + ORG, r[0] + d[0] * start)
+    store_f32(ray + ORG + 4, r[1] + d[1] * start)
+    store_f32(ray + ORG + 8, r[2] + d[2] * start)
+    store_f32(ray + TNEAR, tnear)
+    store_f32(ray + DIR, d[0])
+    store_f32(ray + DIR + 4, d[1])
+    store_f32(ray + DIR + 8, d[2])
+    store_f32(ray + TIME, 0.0)
+    store_f32(ray + TFAR, tfar)
+    store_u32(ray + MASK, INVALID_ID)
+    store_u32(ray + RAY_ID, 0)
+    store_u32(ray + FLAGS, 0)
+    store_u32(ray + GEOM_ID, INVALID_ID)
+    store_u32(ray + INST_ID, INVALID_ID)
+    store_u32(ray + INST_PRIM_ID, INVALID_ID)
+
+
+@kernel
+def plane_t(tris, k, o, d):
+    """Distance along the ray to triangle k's plane (inf when parallel)."""
+    v0 = (tris[k, 0], tris[k, 1], tris[k, 2])
+    n = cross((tris[k, 3] - v0[0], tris[k, 4] - v0[1], tris[k, 5] - v0[2]),
+              (tris[k, 6] - v0[0], tris[k, 7] - v0[1], tris[k, 8] - v0[2]))
+    den = dot(d, n)
+    if den == 0.0:
+        return INF
+    return dot(sub(v0, o), n) / den
+
+
+@kernel
+def embree_closest(geometry, o, d, leaving, t_max):
+    """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
+    on the original coordinates."""
+    tris, fr, handles, stack = geometry[6], geometry[15], geometry[16], geometry[17]
+    ns = geometry[0].shape[0]
+    r, t0, t1 = clip(fr, o, d, t_max)
+    if not t0 <= t1:
+        return INF, -1
+    extent = fr[9]
+    # From inside the box the ray may leave a triangle: start past Embree's rounding of it.
+    tnear = C.EMBREE_TNEAR_REL * extent if t0 == 0.0 else 0.0
+    tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
+    ray = rayhit_address(stack)
+    frame = ray_frame(d)
+    for _ in range(C.EMBREE_MAX_RETRIES + 1):
+        write_ray(ray, r, d, t0, tnear, tfar)
+        call_embree(handles[1], handles[0], ray)
+        if load_u32(ray + GEOM_ID) == INVALID_ID:
+            return INF, -1
+        prim = load_u32(ray + PRIM_ID)
+        t32 = load_f32(ray + TFAR)
+        pid = ns + prim
+        if pid != leaving:
+            t = triangle_distance(tris, prim, o, frame)
+            if t == INF:
+                t = plane_t(tris, prim, o, d)
+            if t > 0.0 and t < INF:
+                return t, pid
+        # The surface the ray leaves, or a hit float64 puts behind the origin: look beyond it.
+        tnear = t32 + C.EMBREE_TNEAR_REL * extent
+    return INF, -1
+
+
+@kernel
+def embree_occluded(geometry, o, d, t_max):
+    """Does a triangle lie on the ray before t_max, short of it by Embree's rounding (so the
+    target itself, at t_max, does not count)? Starts past the surface the ray leaves as
+    embree_closest does."""
+    fr, handles, stack = geometry[15], geometry[16], geometry[17]
+    r, t0, t1 = clip(fr, o, d, t_max)
+    if not t0 <= t1:
+        return False
+    extent = fr[9]
+    tnear = C.EMBREE_TNEAR_REL * extent if t0 == 0.0 else 0.0
+    tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
+    if not tfar > tnear:
+        return False
+    ray = rayhit_address(stack)
+    write_ray(ray, r, d, t0, tnear, tfar)
+    call_embree(handles[2], handles[0], ray)
+    # rtcOccluded1 sets tfar to -inf on a hit.
+    return load_f32(ray + TFAR) < 0.0
