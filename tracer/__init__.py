@@ -2,9 +2,11 @@
 
 Public API: load_scene / parse_scene (validate), compile_scene (arrays + features),
 render_tile (one rectangle x sample range), Film (accumulate, estimate error), write_image,
-closest_hits (cast single rays).
+closest_hits (cast single rays), triangle_backend / embree_available (what triangles trace
+through in this process: Embree 4, or the float64 BVH where it cannot load).
 """
 from .compile import CompiledScene, Features, compile_scene
+from .embree import available as embree_available, describe as triangle_backend
 from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
 from .rays import closest_hits
@@ -17,4 +19,4 @@ __all__ = ["DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film"
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
            "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
            "render_tile", "tile_grid", "warm_up", "Replay", "replay",
-           "scene_path", "inline_meshes", "closest_hits"]
+           "scene_path", "inline_meshes", "closest_hits", "embree_available", "triangle_backend"]

@@ -8,6 +8,8 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
+import tracer
+
 from service import errors
 
 from service.api import log_redaction
@@ -70,6 +72,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         "reach port %d can submit, cancel and delete jobs. Create one with "
                         "`paintfarm token add NAME --role staff --data-dir %s`.",
                         settings.host, settings.port, settings.data_dir)
+        # One line saying what triangles trace through: a broken Embree install shows here, and
+        # triangles still render, through the float64 BVH (slower).
+        if tracer.embree_available():
+            log.info("triangles trace through %s", tracer.triangle_backend())
+        else:
+            log.warning("triangles trace through the %s; meshes render, more slowly",
+                        tracer.triangle_backend())
         backend = make_backend(settings)
         store = Store(settings.data_dir)
         app.state.manager = JobManager(settings, backend, store)

@@ -38,3 +38,5 @@ class Health(BaseModel):
     worker_restarts: int = Field(description="worker processes replaced after dying")
     jobs: dict[str, int]
     auth: bool = Field(description="whether requests need a token")
+    triangles: str = Field(default="", description="what triangles trace through: 'embree <version> "
+                           "(<library>)', or 'float64 BVH (Embree unavailable: <why>)'")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tracer import compile_scene, load_scene, parse_scene
+from tracer.embree import attach
 from tracer.specialise import kernel_module
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -23,7 +24,7 @@ def scenes():
 def test_light_visible_is_closest_hit_is_target(name):
     scene = compile_scene(scenes()[name])
     assert not scene.features.bvh
-    g = scene.geometry
+    g = attach(scene)  # with this process's Embree scene where triangles use Embree
     spheres, tris, lights = g[0], g[6], g[5]
     ns, nt, n_objects = len(spheres), len(tris), len(spheres) + len(tris) + len(g[3])
     rng = np.random.default_rng(7)

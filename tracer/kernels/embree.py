@@ -147,6 +147,16 @@ def plane_t(tris, k, o, d):
 
 
 @kernel
+def leaving_tnear(geometry, leaving, t0, extent):
+    """Where Embree starts the ray: past its rounding of the triangle the ray leaves (a relative
+    offset, so it holds at any scale); at once from anything else, or from the box's entry."""
+    ns = geometry[0].shape[0]
+    if t0 == 0.0 and ns <= leaving and leaving < ns + geometry[6].shape[0]:
+        return C.EMBREE_TNEAR_REL * extent
+    return 0.0
+
+
+@kernel
 def embree_closest(geometry, o, d, leaving, t_max):
     """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
     on the original coordinates."""
@@ -156,8 +166,7 @@ def embree_closest(geometry, o, d, leaving, t_max):
     if not t0 <= t1:
         return INF, -1
     extent = fr[9]
-    # From inside the box the ray may leave a triangle: start past Embree's rounding of it.
-    tnear = C.EMBREE_TNEAR_REL * extent if t0 == 0.0 else 0.0
+    tnear = leaving_tnear(geometry, leaving, t0, extent)
     tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
     ray = rayhit_address(stack)
     frame = ray_frame(d)
@@ -181,7 +190,7 @@ def embree_closest(geometry, o, d, leaving, t_max):
 
 
 @kernel
-def embree_occluded(geometry, o, d, t_max):
+def embree_occluded(geometry, o, d, leaving, t_max):
     """Does a triangle lie on the ray before t_max, short of it by Embree's rounding (so the
     target itself, at t_max, does not count)? Starts past the surface the ray leaves as
     embree_closest does."""
@@ -190,7 +199,7 @@ def embree_occluded(geometry, o, d, t_max):
     if not t0 <= t1:
         return False
     extent = fr[9]
-    tnear = C.EMBREE_TNEAR_REL * extent if t0 == 0.0 else 0.0
+    tnear = leaving_tnear(geometry, leaving, t0, extent)
     tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
     if not tfar > tnear:
         return False

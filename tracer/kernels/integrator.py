@@ -192,7 +192,7 @@ def embree_visible(geometry, o, d, leaving, inward, target):
         if not t_target < INF or target == leaving:
             return closest_hit(geometry, o, d, leaving, inward)[1] == target
         visible = t_target < t_best or (t_target == t_best and target < hit)
-    return visible and not embree_occluded(geometry, o, d, t_target)
+    return visible and not embree_occluded(geometry, o, d, leaving, t_target)
 
 
 @kernel

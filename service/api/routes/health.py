@@ -3,6 +3,8 @@ import json
 
 from fastapi import APIRouter, Request
 
+import tracer
+
 from service.api.deps import Manager
 from service.jobs.manager import JobStatus
 from service.api.media import SchemaJSONResponse
@@ -20,7 +22,7 @@ def health(manager: Manager, request: Request):
         counts[job.status.value] += 1
     return Health(status="ok", backend=backend.name, workers=backend.size,
                   worker_pids=backend.pids(), worker_restarts=backend.crashes, jobs=counts,
-                  auth=request.app.state.tokens.enabled)
+                  auth=request.app.state.tokens.enabled, triangles=tracer.triangle_backend())
 
 
 @router.get("/scene.schema.json", tags=["scene"], response_class=SchemaJSONResponse,
