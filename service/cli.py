@@ -122,6 +122,7 @@ def cmd_bench(args) -> None:
            "spp": compiled.spp, "workers": pool.size, "seconds": round(seconds, 4),
            "samples_per_s": round(film.samples / seconds), "rays_per_s": round(film.rays / seconds),
            "rays_per_sample": round(film.rays / film.samples, 3), "compile_s": round(compile_s, 3),
+           "triangles": ("embree" if compiled.features.embree else "bvh") if compiled.features.triangles else "",
            "machine": f"{platform.machine()} {os.cpu_count()} cores"}
     if args.json:
         print(json.dumps(out))

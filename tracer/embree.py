@@ -208,12 +208,17 @@ class _Scene:
         self.handles[HANDLE_INTERSECT] = lib.intersect
         self.handles[HANDLE_OCCLUDED] = lib.occluded
 
-    def release(self) -> None:
-        self.lib.lib.rtcReleaseScene(self.scene)
-        self.scene = None
+    def __del__(self):
+        # Released when nothing holds it: neither the cache nor a thread still tracing it.
+        if self.scene:
+            self.lib.lib.rtcReleaseScene(self.scene)
+            self.scene = None
 
 
 _scenes: OrderedDict[str, _Scene] = OrderedDict()
+#: The scene each thread last attached: a scene the cache drops while a thread (a Dask worker's)
+#: still traces it stays alive until that thread attaches the next one.
+_in_use = threading.local()
 #: How many Embree scenes this process has built (tests check: once per scene, never per tile).
 builds = 0
 
@@ -239,10 +244,9 @@ def attach(compiled) -> tuple:
             held = _scenes.setdefault(key, built)
             if held is built:
                 builds += 1
-            else:
-                built.release()  # another thread built it first
             _scenes.move_to_end(key)
             while len(_scenes) > C.EMBREE_SCENES_KEPT:
-                _scenes.popitem(last=False)[1].release()
+                _scenes.popitem(last=False)
+    _in_use.scene = held
     g = compiled.geometry
     return g[:16] + (held.handles,) + g[17:]
