@@ -21,9 +21,10 @@ def furnace(albedo, emission=1.0, **render):
     return scene([{"type": "sphere", "center": [0, 0, 0], "radius": 10.0, "material": mat}], **render)
 
 
-def render(sc, spp=None, tile_size=None, passes=None) -> Film:
-    """Render in this process: every tile, passes of the given sizes (default one pass)."""
-    compiled = compile_scene(sc)
+def render(sc, spp=None, tile_size=None, passes=None, backend=None) -> Film:
+    """Render in this process: every tile, passes of the given sizes (default one pass);
+    backend: what triangles trace through (compile_scene's; None: Embree where it loads)."""
+    compiled = compile_scene(sc, backend=backend)
     spp = compiled.spp if spp is None else spp
     passes = passes or [spp]
     film = Film(compiled.width, compiled.height)

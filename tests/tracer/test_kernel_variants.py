@@ -1,6 +1,8 @@
 """The kernels' compile split changes no bit: every feature set renders what the kernels with
 every helper inlined at Numba IR level rendered (tests/data/kernel_variants_base.npz, written
-by tests/data/make_kernel_variants_base.py from the commit before the split)."""
+by tests/data/make_kernel_variants_base.py from the commit before the split). Triangles trace
+through the float64 BVH here (backend="bvh"), the backend those images were made with; Embree's
+renders of the same cases are compared to them too."""
 import importlib.util
 from pathlib import Path
 
@@ -21,7 +23,7 @@ def _cases() -> dict[str, dict]:
 
 
 def test_the_cases_cover_every_feature():
-    features = [compile_scene(parse_scene(d)).features for d in _cases().values()]
+    features = [compile_scene(parse_scene(d), backend="bvh").features for d in _cases().values()]
     for name in ["spheres", "planes", "diffuse", "mirror", "glass", "emission", "nee", "triangles",
                  "bvh", "triangle_lights"]:
         assert any(getattr(f, name) for f in features), name
@@ -35,6 +37,24 @@ def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
     cases = _cases()
     assert sorted(base.files) == sorted(cases)
     for name, d in cases.items():
-        image = render(parse_scene(d)).image()
+        image = render(parse_scene(d), backend="bvh").image()
         assert np.isfinite(image).all() and image.max() > 0.0, name
         assert np.array_equal(image, base[name]), name
+
+
+def test_triangles_through_embree_render_the_same_bits():
+    """Embree names the triangle, float64 computes the hit on it: every case with triangles
+    renders with Embree the bits the float64 BVH and linear loop rendered."""
+    from tracer import embree_available
+    if not embree_available():
+        return
+    base = np.load(DATA / "kernel_variants_base.npz")
+    checked = 0
+    for name, d in _cases().items():
+        compiled = compile_scene(parse_scene(d))
+        if not compiled.features.triangles:
+            continue
+        assert compiled.features.embree, name
+        assert np.array_equal(render(parse_scene(d)).image(), base[name]), name
+        checked += 1
+    assert checked >= 3

@@ -1,5 +1,6 @@
 """Ray/triangle intersection: watertight at shared edges and vertices, the BVH finds exactly
-what the linear loop finds, and scenes without triangles render as before, bit for bit."""
+what the linear loop finds, and scenes without triangles render as before, bit for bit. These are
+the float64 backend's (compiled with backend="bvh"; Embree's are tests/tracer/test_embree.py)."""
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ WHITE = {"type": "diffuse", "albedo": 0.5}
 def mesh_scene(vertices, faces, **extra):
     return compile_scene(parse_scene({"objects": [
         {"type": "mesh", "vertices": np.asarray(vertices).tolist(),
-         "faces": np.asarray(faces).tolist(), "material": WHITE, **extra}]}))
+         "faces": np.asarray(faces).tolist(), "material": WHITE, **extra}]}), backend="bvh")
 
 
 def edge_and_vertex_targets(vertices, faces):
@@ -75,7 +76,7 @@ def test_obj_written_by_trimesh_does_not_leak(tmp_path):
     scene = compile_scene(parse_scene({"objects": [
         {"type": "mesh", "file": "blob.obj", "material": WHITE,
          "transform": {"scale": 1.7, "rotate": [10, 20, 30], "translate": shift.tolist()}}]},
-        base_dir=tmp_path))
+        base_dir=tmp_path), backend="bvh")
     tris = scene.geometry[6].reshape(-1, 3, 3)
     # The transformed vertices, exactly as stored (shared ones identical): targets from them.
     v, inverse = np.unique(tris.reshape(-1, 3), axis=0, return_inverse=True)
@@ -97,7 +98,7 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
     ico = trimesh.creation.icosphere(subdivisions=2)
     objects.append({"type": "mesh", "vertices": ico.vertices.tolist(), "faces": ico.faces.tolist(),
                     "material": WHITE, "transform": {"translate": [0, 0, 5]}})
-    scene = compile_scene(parse_scene({"objects": objects}))
+    scene = compile_scene(parse_scene({"objects": objects}), backend="bvh")
     assert scene.features.bvh
     origins = rng.uniform(-5, 5, (20000, 3))
     directions = rng.normal(size=(20000, 3))

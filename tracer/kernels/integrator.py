@@ -161,9 +161,9 @@ def light_visible(geometry, o, d, leaving, inward, target):
 @kernel
 def embree_visible(geometry, o, d, leaving, inward, target):
     """light_visible with triangles in Embree: spheres and planes decide in float64 as in
-    closest_hit, then one rtcOccluded1 up to the target tells whether a triangle comes first
-    (the same answer as closest_hit(...)[1] == target but where Embree's float32 puts a triangle
-    within its rounding of the target's distance)."""
+    closest_hit, then one rtcOccluded1 up to the target: nothing there, visible; something, and
+    closest_hit decides. The same answer as closest_hit(...)[1] == target but where Embree's
+    float32 puts a triangle within its rounding of the target's distance."""
     spheres, planes = geometry[0], geometry[3]
     ns = spheres.shape[0]
     nt = geometry[6].shape[0]
@@ -192,7 +192,13 @@ def embree_visible(geometry, o, d, leaving, inward, target):
         if not t_target < INF or target == leaving:
             return closest_hit(geometry, o, d, leaving, inward)[1] == target
         visible = t_target < t_best or (t_target == t_best and target < hit)
-    return visible and not embree_occluded(geometry, o, d, leaving, t_target)
+    if not visible:
+        return False
+    if not embree_occluded(geometry, o, d, leaving, t_target):
+        return True
+    # Something blocks: Embree cannot say whether it is the surface the ray leaves (met again at
+    # a grazing angle), which closest_hit searches past.
+    return closest_hit(geometry, o, d, leaving, inward)[1] == target
 
 
 @kernel
