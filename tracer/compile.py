@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import constants as C
+from . import embree
 from .bvh import build_bvh
 from .environment import environment_arrays
 from .kernels import codes
@@ -46,11 +47,12 @@ class Features:
     triangle_lights: bool = False  # lights chosen by power (emissive triangles among them)
     thin_lens: bool = False  # camera.aperture_radius > 0 (else the pinhole)
     environment: bool = False  # radiance where rays leave the scene (a sky, sampled in NEE)
+    embree: bool = False  # triangles through Embree (tracer.embree); the BVH then holds spheres only
 
     def tag(self) -> str:
         names = {"spheres": "s", "planes": "p", "diffuse": "d", "mirror": "m", "glass": "g",
                  "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l",
-                 "thin_lens": "f", "environment": "v"}
+                 "thin_lens": "f", "environment": "v", "embree": "E"}
         return "".join(c if getattr(self, n) else "_" for n, c in names.items())
 
 
@@ -185,8 +187,24 @@ def _scene_radius(scene: Scene, sphere_arr, tris) -> float:
     return 0.5 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
 
 
-def compile_scene(scene: Scene, sample_environment: bool = True) -> CompiledScene:
-    """The scene's arrays and features. sample_environment=False leaves the environment out of
+def triangle_backend(tris: np.ndarray, backend: str | None = None) -> str:
+    """'embree' or 'bvh' for these triangles: Embree where this process loads it and float32 keeps
+    their precision (tracer.embree.precision_problem); backend forces one ('bvh' always works)."""
+    if backend not in (None, "embree", "bvh"):
+        raise ValueError("backend: must be 'embree', 'bvh' or None")
+    if backend == "bvh" or len(tris) == 0:
+        return "bvh"
+    if backend == "embree":
+        if not embree.available():
+            raise embree.EmbreeUnavailable(embree.describe())
+        return "embree"
+    return "embree" if embree.available() and embree.precision_problem(tris) is None else "bvh"
+
+
+def compile_scene(scene: Scene, backend: str | None = None,
+                  sample_environment: bool = True) -> CompiledScene:
+    """The scene's arrays and features. backend: what triangles trace through, 'embree' or 'bvh'
+    (None: triangle_backend decides). sample_environment=False leaves the environment out of
     next-event estimation (found by BSDF sampling only): for measurements, not a scene option."""
     r = scene.render
     materials: list = []
@@ -228,11 +246,14 @@ def compile_scene(scene: Scene, sample_environment: bool = True) -> CompiledScen
         sphere_arr, sphere_mat, tris, tri_mat, emission, emissive,
         None if sky is None else env_power)
 
-    # Spheres and triangles through a BVH once there are enough of them (planes stay outside).
-    bounded = len(spheres) + len(tris)
+    # Spheres and triangles through a BVH once there are enough of them (planes stay outside);
+    # with Embree, triangles are Embree's and the BVH holds spheres alone.
+    use_embree = triangle_backend(tris, backend) == "embree"
+    bvh_tris = tris[:0] if use_embree else tris
+    bounded = len(spheres) + len(bvh_tris)
     use_bvh = bounded >= C.BVH_MIN_OBJECTS
     if use_bvh:
-        t3 = tris.reshape(-1, 3, 3)
+        t3 = bvh_tris.reshape(-1, 3, 3)
         lo = np.concatenate([sphere_arr[:, :3] - sphere_arr[:, 3:], t3.min(axis=1)])
         hi = np.concatenate([sphere_arr[:, :3] + sphere_arr[:, 3:], t3.max(axis=1)])
         bvh = build_bvh(lo, hi)
@@ -247,7 +268,7 @@ def compile_scene(scene: Scene, sample_environment: bool = True) -> CompiledScen
         glass=codes.MAT_GLASS in present, emission=bool(emissive.any()),
         nee=r.integrator == "nee" and (len(lights) > 0 or env_power > 0.0) and codes.MAT_DIFFUSE in present,
         triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights,
-        thin_lens=scene.camera.aperture_radius > 0.0, environment=sky is not None)
+        thin_lens=scene.camera.aperture_radius > 0.0, environment=sky is not None, embree=use_embree)
 
     ip = np.zeros(codes.N_INT_PARAMS, dtype=np.int64)
     ip[codes.I_WIDTH], ip[codes.I_HEIGHT] = r.width, r.height
@@ -271,7 +292,9 @@ def compile_scene(scene: Scene, sample_environment: bool = True) -> CompiledScen
     dropped_warning = (f"dropped {dropped} degenerate triangles (zero area or NaN)" if dropped else None)
     fparams = _camera(scene)
     geometry = (sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
-                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh, *env)
+                tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh,
+                embree.frame(tris) if use_embree else np.zeros(0),
+                np.zeros(embree.HANDLE_SIZE if use_embree else 0, dtype=np.int64), *env)
     mats = (kinds, albedo, emission, ior, fresnel, emissive)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,

@@ -28,7 +28,8 @@ _FEATURE_BLOCK = re.compile(r"# --- features:.*?# --- end features ---", re.S)
 _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFFUSE",
           "mirror": "HAS_MIRROR", "glass": "HAS_GLASS", "emission": "HAS_EMISSION", "nee": "HAS_NEE",
           "triangles": "HAS_TRIANGLES", "bvh": "HAS_BVH", "triangle_lights": "HAS_TRIANGLE_LIGHTS",
-          "thin_lens": "HAS_THIN_LENS", "environment": "HAS_ENVIRONMENT"}
+          "thin_lens": "HAS_THIN_LENS", "environment": "HAS_ENVIRONMENT",
+          "embree": "HAS_EMBREE"}
 _loaded: dict[Features, object] = {}
 _loading = threading.Lock()  # one import (and compile) of a variant at a time per process
 

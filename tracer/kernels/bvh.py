@@ -8,6 +8,8 @@ import math
 import numpy as np
 
 from .. import constants as C
+from .codes import STACK_SLOT
+from .embree import SCRATCH_WORDS
 from .jit import kernel
 from .shapes import sphere_distance
 from .triangles import triangle_distance
@@ -34,24 +36,23 @@ def box_hit(bounds, node, o, inv, t_max):
     return t0 <= t1
 
 
-#: The stack's place in geometry: after the BVH's arrays (the environment's follow it).
-STACK_SLOT = 15
 
 
 @kernel
 def with_stack(geometry):
     """geometry with a traversal stack appended: allocated once per kernel call, not per ray
     (with an allocation per ray the 1k-triangle scene of bench/scaling.py traced ~1.3x fewer
-    rays/s)."""
-    return geometry[:STACK_SLOT] + (np.empty(C.BVH_STACK, dtype=np.int64),) + geometry[STACK_SLOT:]
+    rays/s). Its tail holds Embree's RTCRayHit (kernels.embree)."""
+    return geometry[:STACK_SLOT] + (np.empty(C.BVH_STACK + SCRATCH_WORDS, dtype=np.int64),) + \
+        geometry[STACK_SLOT:]
 
 
 @kernel
 def bvh_closest(geometry, o, d, leaving, inward, frame):
-    """(t, id) of the closest sphere or triangle hit, id -1 on a miss. geometry[15] is the
+    """(t, id) of the closest sphere or triangle hit, id -1 on a miss. geometry[STACK_SLOT] is the
     traversal stack (with_stack)."""
     spheres, tris = geometry[0], geometry[6]
-    bounds, nodes, prims, stack = geometry[12], geometry[13], geometry[14], geometry[15]
+    bounds, nodes, prims, stack = geometry[12], geometry[13], geometry[14], geometry[STACK_SLOT]
     ns = spheres.shape[0]
     t_best = INF
     hit = -1

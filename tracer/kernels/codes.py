@@ -53,3 +53,8 @@ I_MAX_DEPTH = 6
 I_SEED_KEY = 7       # the scene seed, hashed (int64 bit pattern)
 I_LENS_DIM = 8       # the first sample dimension of the thin lens's aperture pair
 N_INT_PARAMS = 9
+
+#: Where the traversal stack sits in the kernels' geometry tuple (kernels.bvh.with_stack inserts
+#: it): after the BVH's arrays (12-14) and Embree's frame and handles (15, 16); the environment's
+#: arrays follow it (kernels.environment). Its tail is Embree's RTCRayHit (kernels.embree).
+STACK_SLOT = 17

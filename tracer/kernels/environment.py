@@ -9,7 +9,7 @@ and once per environment light sample, not in the tight loops.
 """
 import math
 
-from .bvh import STACK_SLOT
+from .codes import STACK_SLOT
 from .jit import kernel, shared_kernel
 
 #: Where the environment's arrays lie in the kernels' geometry (after with_stack's stack); one
