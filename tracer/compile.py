@@ -14,7 +14,9 @@ from . import constants as C
 from .bvh import build_bvh
 from .kernels import codes
 from .meshes import degenerate
-from .scene import Glass, Mesh, Mirror, Plane, Scene, Sphere, Triangle, _rgb
+from .kernels import textures as T
+from .scene import (Checkerboard, Conductor, Glass, ImageTexture, Mesh, Mirror, Plane, Scene, Sphere,
+                    Triangle, _rgb)
 
 _MASK64 = (1 << 64) - 1
 
@@ -43,10 +45,15 @@ class Features:
     triangles: bool = False
     bvh: bool = False  # spheres and triangles through a BVH rather than the linear loop
     triangle_lights: bool = False  # lights chosen by power (emissive triangles among them)
+    conductor: bool = False  # conductors, smooth or rough (kernels/bsdfs/conductor.py)
+    rough_glass: bool = False  # glass with roughness > 0 (kernels/bsdfs/dielectric.py)
+    checkerboard: bool = False  # checkerboard textures (kernels/textures.py)
+    images: bool = False  # image textures
 
     def tag(self) -> str:
         names = {"spheres": "s", "planes": "p", "diffuse": "d", "mirror": "m", "glass": "g",
-                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l"}
+                 "emission": "e", "nee": "n", "triangles": "t", "bvh": "b", "triangle_lights": "l",
+                 "conductor": "c", "rough_glass": "r", "checkerboard": "k", "images": "i"}
         return "".join(c if getattr(self, n) else "_" for n, c in names.items())
 
 
@@ -125,19 +132,59 @@ def fixed_roulette_warning(scene: Scene, max_albedo: float) -> str | None:
             f"use mode 'throughput'.")
 
 
-def _triangles(scene: Scene, material_index) -> tuple[np.ndarray, np.ndarray, int]:
-    """(triangles (nt, 9), material (nt,), degenerate ones dropped) of every triangle object."""
-    parts, mats = [], []
+def _triangles(scene: Scene, material_index):
+    """(triangles (nt, 9), material (nt,), degenerate ones dropped, corner uvs (nt, 6)) of every
+    triangle object."""
+    parts, mats, uvs = [], [], []
     for o in scene.objects:
         if isinstance(o, (Triangle, Mesh)):
             t = o.triangles()
             parts.append(t.reshape(-1, 9))
             mats.append(np.full(len(t), material_index(o), dtype=np.int64))
+            uvs.append(np.asarray(o.triangle_uvs(), dtype=np.float64).reshape(-1, 6))
     if not parts:
-        return np.zeros((0, 9)), np.zeros(0, dtype=np.int64), 0
-    tris, mat = np.concatenate(parts), np.concatenate(mats)
+        return np.zeros((0, 9)), np.zeros(0, dtype=np.int64), 0, np.zeros((0, 6))
+    tris, mat, uv = np.concatenate(parts), np.concatenate(mats), np.concatenate(uvs)
     bad = degenerate(tris.reshape(-1, 3, 3))
-    return np.ascontiguousarray(tris[~bad]), mat[~bad], int(bad.sum())
+    return np.ascontiguousarray(tris[~bad]), mat[~bad], int(bad.sum()), np.ascontiguousarray(uv[~bad])
+
+
+_FILTER = {"bilinear": T.FILTER_BILINEAR, "nearest": T.FILTER_NEAREST}
+_WRAP = {"repeat": T.WRAP_REPEAT, "clamp": T.WRAP_CLAMP, "mirror": T.WRAP_MIRROR}
+
+
+def _textures(materials) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(each material's albedo texture or -1, the constant albedo column, texture params,
+    texels (n, 3) float32): one table row per texture, images one after another in texels."""
+    tex_of = np.full(len(materials), -1, dtype=np.int64)
+    albedo = np.zeros((len(materials), 3))
+    rows, images, offset = [], [], 0
+    for i, m in enumerate(materials):
+        value = m.specular_reflectance if isinstance(m, Conductor) else getattr(m, "albedo", 1.0)
+        if not isinstance(value, (Checkerboard, ImageTexture)):
+            albedo[i] = _rgb(value)
+            continue
+        row = np.zeros(T.N_TEX_PARAMS)
+        row[T.T_SCALE_U:T.T_SCALE_V + 1] = value.scale_uv()
+        if isinstance(value, Checkerboard):
+            row[T.T_KIND] = T.TEX_CHECKERBOARD
+            row[T.T_COLOR0:T.T_COLOR0 + 3] = _rgb(value.color0)
+            row[T.T_COLOR1:T.T_COLOR1 + 3] = _rgb(value.color1)
+        else:
+            px = value.texels()
+            row[T.T_KIND] = T.TEX_IMAGE
+            row[T.T_OFFSET], row[T.T_WIDTH], row[T.T_HEIGHT] = offset, px.shape[1], px.shape[0]
+            row[T.T_FILTER], row[T.T_WRAP] = _FILTER[value.filter], _WRAP[value.wrap]
+            images.append(px.reshape(-1, 3))
+            offset += px.shape[0] * px.shape[1]
+        # The constant column holds the texture's largest value (the roulette warning reads it).
+        albedo[i] = (np.max(row[T.T_COLOR0:T.T_COLOR1 + 3]) if isinstance(value, Checkerboard)
+                     else float(value.texels().max(initial=0.0)))
+        tex_of[i] = len(rows)
+        rows.append(row)
+    params = np.array(rows, dtype=np.float64).reshape(-1, T.N_TEX_PARAMS)
+    texels = (np.concatenate(images) if images else np.zeros((0, 3))).astype(np.float32)
+    return tex_of, albedo, params, np.ascontiguousarray(texels)
 
 
 def _lights(sphere_arr, sphere_mat, tris, tri_mat, emission, emissive):
@@ -187,17 +234,27 @@ def compile_scene(scene: Scene) -> CompiledScene:
         n = _normalized(pl.normal)
         plane_arr[j] = (*n, float(np.dot(n, pl.point)))
     plane_mat = np.array([material_index(p) for p in planes], dtype=np.int64)
-    tris, tri_mat, dropped = _triangles(scene, material_index)
+    tris, tri_mat, dropped, tri_uvs = _triangles(scene, material_index)
+    plane_frames = np.array([pl.uv_frame() for pl in planes], dtype=np.float64).reshape(-1, 9)
 
     kinds = np.array([codes.MAT_MIRROR if isinstance(m, Mirror) else
-                      codes.MAT_GLASS if isinstance(m, Glass) else codes.MAT_DIFFUSE
+                      codes.MAT_ROUGH_GLASS if isinstance(m, Glass) and m.roughness > 0.0 else
+                      codes.MAT_GLASS if isinstance(m, Glass) else
+                      codes.MAT_CONDUCTOR if isinstance(m, Conductor) else codes.MAT_DIFFUSE
                       for m in materials], dtype=np.int64)
-    albedo = np.array([_rgb(getattr(m, "albedo", 1.0)) for m in materials], dtype=np.float64).reshape(-1, 3)
+    # A conductor's specular_reflectance takes the albedo column: the reflectance that tints it.
+    mat_tex, albedo, tex_params, texels = _textures(materials)
+    if not (mat_tex >= 0).any():  # no texture: nothing to look up by uv
+        plane_frames, tri_uvs = np.zeros((0, 9)), np.zeros((0, 6))
     emission = np.array([_rgb(m.emission) for m in materials], dtype=np.float64).reshape(-1, 3)
     ior = np.array([getattr(m, "ior", 1.0) for m in materials], dtype=np.float64)
     fresnel = np.array([codes.FRESNEL_SCHLICK if getattr(m, "fresnel", "exact") == "schlick"
                         else codes.FRESNEL_EXACT for m in materials], dtype=np.int64)
     emissive = np.array([bool(e.max() > 0.0) for e in emission], dtype=np.bool_)
+    roughness = np.array([getattr(m, "roughness", 0.0) for m in materials], dtype=np.float64)
+    cond = [m.complex_ior() if isinstance(m, Conductor) else ((0.0,) * 3, (1.0,) * 3) for m in materials]
+    cond_eta = np.array([c[0] for c in cond], dtype=np.float64).reshape(-1, 3)
+    cond_k = np.array([c[1] for c in cond], dtype=np.float64).reshape(-1, 3)
 
     lights, sphere_light, tri_light, light_cdf, light_prob, light_area = _lights(
         sphere_arr, sphere_mat, tris, tri_mat, emission, emissive)
@@ -215,12 +272,18 @@ def compile_scene(scene: Scene) -> CompiledScene:
 
     present = set(kinds.tolist())
     triangle_lights = bool(np.any(tri_light >= 0))
+    # Surfaces next-event estimation samples lights from: diffuse and rough ones.
+    glossy = (kinds == codes.MAT_ROUGH_GLASS) | ((kinds == codes.MAT_CONDUCTOR) & (roughness > 0.0))
     features = Features(
         spheres=bool(spheres), planes=bool(planes),
         diffuse=codes.MAT_DIFFUSE in present, mirror=codes.MAT_MIRROR in present,
         glass=codes.MAT_GLASS in present, emission=bool(emissive.any()),
-        nee=r.integrator == "nee" and len(lights) > 0 and codes.MAT_DIFFUSE in present,
-        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights)
+        nee=r.integrator == "nee" and len(lights) > 0 and (codes.MAT_DIFFUSE in present
+                                                           or bool(glossy.any())),
+        triangles=len(tris) > 0, bvh=use_bvh, triangle_lights=triangle_lights,
+        conductor=codes.MAT_CONDUCTOR in present, rough_glass=codes.MAT_ROUGH_GLASS in present,
+        checkerboard=bool(np.any(tex_params[:, T.T_KIND] == T.TEX_CHECKERBOARD)),
+        images=bool(np.any(tex_params[:, T.T_KIND] == T.TEX_IMAGE)))
 
     ip = np.zeros(codes.N_INT_PARAMS, dtype=np.int64)
     ip[codes.I_WIDTH], ip[codes.I_HEIGHT] = r.width, r.height
@@ -244,7 +307,8 @@ def compile_scene(scene: Scene) -> CompiledScene:
     fparams = _camera(scene)
     geometry = (sphere_arr, sphere_mat, sphere_light, plane_arr, plane_mat, lights,
                 tris, tri_mat, tri_light, light_cdf, light_prob, light_area, *bvh)
-    mats = (kinds, albedo, emission, ior, fresnel, emissive)
+    mats = (kinds, albedo, emission, ior, fresnel, emissive, roughness, cond_eta, cond_k,
+            mat_tex, tex_params, texels, plane_frames, tri_uvs)
     return CompiledScene(
         width=r.width, height=r.height, spp=r.spp, features=features,
         fparams=fparams, iparams=ip, geometry=geometry, materials=mats,

@@ -71,6 +71,9 @@ MAX_EMISSION = 1e100
 MAX_COORDINATE = 1e100
 #: An index of refraction above this is rejected.
 MAX_IOR = 1e6
+#: GGX alpha (roughness) above this is rejected: Mitsuba's range of useful widths ends near 1;
+#: beyond it the distribution is ever flatter and single scattering loses most light.
+MAX_ROUGHNESS = 10.0
 #: Camera basis vectors closer to parallel than this (|sin| of the angle) are rejected.
 MIN_CAMERA_SIN = 1e-9
 #: Most triangles a scene may have (all its triangles, meshes and mesh files together), after
@@ -87,6 +90,20 @@ MAX_MESH_FILE_BYTES = 256 << 20
 MAX_MESH_FILE_BYTES_ENV = "PAINTFARM_MAX_MESH_FILE_BYTES"
 #: Mesh file formats (suffixes) read by trimesh.
 MESH_FILE_SUFFIXES = (".obj", ".ply")
+
+# --- Textures ---------------------------------------------------------------------------------
+#: A texture's scale (each of su, sv) must have a magnitude in this range.
+MIN_TEXTURE_SCALE = 1e-4
+MAX_TEXTURE_SCALE = 1e8
+#: Most image texels a scene may hold (all its images together); each takes 12 bytes (float32
+#: RGB) in every worker. Overridable by the environment variable named next to it.
+MAX_TEXELS = 64 << 20
+MAX_TEXELS_ENV = "PAINTFARM_MAX_TEXELS"
+#: Image files larger than this are refused before they are decoded.
+MAX_IMAGE_FILE_BYTES = 256 << 20
+MAX_IMAGE_FILE_BYTES_ENV = "PAINTFARM_MAX_IMAGE_FILE_BYTES"
+#: Image formats (suffixes) read by OpenImageIO.
+IMAGE_FILE_SUFFIXES = (".png", ".jpg", ".jpeg", ".exr", ".hdr", ".tif", ".tiff")
 
 # --- Acceleration -------------------------------------------------------------------------------
 #: Scenes with at least this many bounded objects (spheres + triangles) trace through a BVH;

@@ -93,6 +93,15 @@ def resolve_inside(base_dir: Path, name: str) -> Path:
 
 def load_mesh_file(base_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (n, 3) float64, faces (m, 3) int64) of an OBJ or PLY file inside base_dir."""
+    vertices, faces, _ = load_mesh_file_uv(base_dir, name)
+    return vertices, faces
+
+
+def load_mesh_file_uv(base_dir: Path, name: str):
+    """load_mesh_file and the file's texture coordinates per vertex ((n, 2) float64, or None):
+    OBJ vt with v flipped (v = 1 - vt's v: OBJ counts from the bottom, Mitsuba's and our (0, 0)
+    is an image's top-left), a PLY's u/v (or s/t) as they are (Mitsuba reads them so)."""
+    uvs = None
     path = resolve_inside(base_dir, name)
     if path.suffix.lower() not in C.MESH_FILE_SUFFIXES:
         raise ValueError(f"must be one of {', '.join(C.MESH_FILE_SUFFIXES)} (got {path.suffix or 'no suffix'!r})")
@@ -113,6 +122,11 @@ def load_mesh_file(base_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
         mesh = trimesh.load(str(path), force="mesh", process=False)
         faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), dtype=np.int64).reshape(-1, 3)
         vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=np.float64).reshape(-1, 3)
+        uv = getattr(getattr(mesh, "visual", None), "uv", None)
+        if uv is not None and len(uv) == len(vertices):
+            uvs = np.asarray(uv, dtype=np.float64).reshape(-1, 2).copy()
+            if path.suffix.lower() == ".obj":
+                uvs[:, 1] = 1.0 - uvs[:, 1]
     except ImportError as err:
         raise ValueError(f"cannot read {name!r}: a library trimesh needs is missing ({err})") from None
     except Exception as err:  # trimesh raises anything from ValueError to IndexError on bad files
@@ -129,7 +143,7 @@ def load_mesh_file(base_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
                          f"per file ({C.MAX_FILE_TRIANGLES_ENV})")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ValueError(f"{name!r} has a face index outside its {len(vertices)} vertices")
-    return vertices, faces
+    return vertices, faces, uvs
 
 
 def degenerate(triangles: np.ndarray) -> np.ndarray:

@@ -68,6 +68,76 @@ def _norm(v: Vec3) -> float:
     return math.sqrt(sum(x * x for x in v))
 
 
+def _check_scale(v):
+    for x in (v if isinstance(v, tuple) else (v,)):
+        if not C.MIN_TEXTURE_SCALE <= abs(x) <= C.MAX_TEXTURE_SCALE:
+            raise ValueError(f"must have magnitude in [{C.MIN_TEXTURE_SCALE:g}, "
+                             f"{C.MAX_TEXTURE_SCALE:g}]")
+    return v
+
+
+class Checkerboard(_Strict):
+    """Mitsuba's checkerboard: color0 where frac(u') > 1/2 and frac(v') > 1/2 differ, else
+    color1, (u', v') = scale * (u, v)."""
+    texture: Literal["checkerboard"]
+    color0: Color = 0.4
+    color1: Color = 0.2
+    #: One factor for u and v, or [su, sv] (Mitsuba's to_uv scale).
+    scale: Union[float, tuple[float, float]] = 1.0
+    _colors = field_validator("color0", "color1")(lambda v: _check_albedo(v))
+    _scale = field_validator("scale")(lambda v: _check_scale(v))
+
+    def scale_uv(self) -> tuple[float, float]:
+        return (float(self.scale),) * 2 if isinstance(self.scale, (int, float)) else self.scale
+
+
+class ImageTexture(_Strict):
+    """An image file (OpenImageIO: PNG, JPEG, EXR, HDR, TIFF...), relative to the scene's folder
+    like a mesh file; (u', v') = scale * (u, v), (0, 0) its top-left corner. 8- and 16-bit
+    images are sRGB-decoded unless raw; float images are linear. Alpha is dropped, grey is
+    spread to RGB. Values outside [0, 1] are an error (a reflectance). The texels are kept on
+    the validated object, so compiling never reads a file."""
+    texture: Literal["image"]
+    file: str
+    scale: Union[float, tuple[float, float]] = 1.0
+    filter: Literal["bilinear", "nearest"] = "bilinear"
+    wrap: Literal["repeat", "clamp", "mirror"] = "repeat"
+    raw: bool = False
+    _scale = field_validator("scale")(lambda v: _check_scale(v))
+    _texels: np.ndarray = PrivateAttr(default_factory=lambda: np.zeros((1, 1, 3), np.float32))
+
+    @model_validator(mode="after")
+    def _load(self, info: ValidationInfo) -> "ImageTexture":
+        from . import textures  # OpenImageIO: only scenes with images pay for the import
+        base_dir = (info.context or {}).get("base_dir")
+        if base_dir is None:
+            raise ValueError("file: image files are only allowed in scene files and batch "
+                             "submissions")
+        try:
+            self._texels = textures.load_image(Path(base_dir), self.file, self.raw)
+        except ValueError as err:
+            raise ValueError(f"file: {err}") from None
+        return self
+
+    def scale_uv(self) -> tuple[float, float]:
+        return (float(self.scale),) * 2 if isinstance(self.scale, (int, float)) else self.scale
+
+    def texels(self) -> np.ndarray:
+        """(height, width, 3) float32 linear RGB, row 0 the image's top."""
+        return self._texels
+
+
+Texture = Annotated[Union[Checkerboard, ImageTexture], Field(discriminator="texture")]
+#: A reflectance: a colour (one number or [r, g, b], in [0, 1]) or a texture.
+Reflectance = Annotated[Union[Annotated[Color, Tag("color")], Annotated[Texture, Tag("texture")]],
+                        Discriminator(lambda v: "texture" if isinstance(v, dict) or
+                                      isinstance(v, (Checkerboard, ImageTexture)) else "color")]
+
+
+def _check_reflectance(c):
+    return c if isinstance(c, (Checkerboard, ImageTexture)) else _check_albedo(c)
+
+
 class _Material(_Strict):
     #: Radiance emitted from both sides of the surface. Default 0 (not a light).
     emission: Color = 0.0
@@ -75,17 +145,17 @@ class _Material(_Strict):
 
 
 class Diffuse(_Material):
-    """Lambertian reflector: BRDF albedo/pi."""
+    """Lambertian reflector: BRDF albedo/pi (albedo a colour or a texture)."""
     type: Literal["diffuse"]
-    albedo: Color = 0.5
-    _albedo = field_validator("albedo")(_check_albedo)
+    albedo: Reflectance = 0.5
+    _albedo = field_validator("albedo")(_check_reflectance)
 
 
 class Mirror(_Material):
-    """Perfect specular reflector, tinted by albedo."""
+    """Perfect specular reflector, tinted by albedo (a colour or a texture)."""
     type: Literal["mirror"]
-    albedo: Color = 1.0
-    _albedo = field_validator("albedo")(_check_albedo)
+    albedo: Reflectance = 1.0
+    _albedo = field_validator("albedo")(_check_reflectance)
 
 
 class Fresnel(str, Enum):
@@ -94,13 +164,68 @@ class Fresnel(str, Enum):
 
 
 class Glass(_Material):
-    """Smooth dielectric: Snell refraction, Fresnel reflection, total internal reflection."""
+    """Dielectric: Snell refraction, Fresnel reflection, total internal reflection; smooth, or
+    rough (GGX microfacets, Mitsuba's roughdielectric) when roughness > 0."""
     type: Literal["glass"]
     ior: float = Field(1.5, gt=0.0, le=C.MAX_IOR)
     fresnel: Fresnel = Fresnel.exact
+    #: GGX alpha of the rough dielectric (Mitsuba's roughdielectric ``alpha``); 0: smooth.
+    roughness: float = Field(0.0, ge=0.0, le=C.MAX_ROUGHNESS)
+
+    @model_validator(mode="after")
+    def _schlick_smooth_only(self) -> "Glass":
+        if self.roughness > 0.0 and self.fresnel == Fresnel.schlick:
+            raise ValueError("fresnel: 'schlick' is for smooth glass only (roughness 0); rough "
+                             "glass uses the exact Fresnel term of each microfacet")
+        return self
 
 
-Material = Annotated[Union[Diffuse, Mirror, Glass], Field(discriminator="type")]
+#: Named conductors (``preset``): Mitsuba 3.9.1's measured spectral IORs of its materials "Au",
+#: "Ag", "Cu", "Al", as its scalar_rgb variant converts them to RGB (mi.traverse of a conductor
+#: with that ``material``; tests/data/make_bsdf_table.py's environment).
+CONDUCTOR_PRESETS = {
+    "gold": ((0.143036, 0.375307, 1.44205), (3.983, 2.38556, 1.60336)),
+    "silver": ((0.155276, 0.116728, 0.138388), (4.82835, 3.12222, 2.1469)),
+    "copper": ((0.201005, 0.92375, 1.10222), (3.91326, 2.45305, 2.14209)),
+    "aluminium": ((1.6575, 0.880405, 0.521244), (9.22381, 6.2695, 4.837)),
+}
+
+
+class Conductor(_Material):
+    """A metal: exact Fresnel reflectance of the complex IOR eta + i k (per channel), smooth or
+    rough (GGX alpha = roughness, Mitsuba's conductor / roughconductor). The default (eta 0,
+    k 1, Mitsuba's material "none") reflects everything."""
+    type: Literal["conductor"]
+    eta: Optional[Color] = None
+    k: Optional[Color] = None
+    #: One of CONDUCTOR_PRESETS' names, instead of eta and k.
+    preset: Optional[Literal["gold", "silver", "copper", "aluminium"]] = None
+    #: GGX alpha (Mitsuba's roughconductor ``alpha``); 0: a smooth conductor.
+    roughness: float = Field(0.0, ge=0.0, le=C.MAX_ROUGHNESS)
+    specular_reflectance: Reflectance = 1.0
+    _spec = field_validator("specular_reflectance")(_check_reflectance)
+
+    @field_validator("eta", "k")
+    @classmethod
+    def _non_negative(cls, v):
+        if v is not None and any(not 0.0 <= x <= C.MAX_IOR for x in _rgb(v)):
+            raise ValueError(f"must lie in [0, {C.MAX_IOR:g}]")
+        return v
+
+    @model_validator(mode="after")
+    def _preset_or_ior(self) -> "Conductor":
+        if self.preset is not None and (self.eta is not None or self.k is not None):
+            raise ValueError("preset: give either preset or eta and k, not both")
+        return self
+
+    def complex_ior(self) -> tuple[Vec3, Vec3]:
+        """(eta, k) per channel."""
+        if self.preset is not None:
+            return CONDUCTOR_PRESETS[self.preset]
+        return _rgb(0.0 if self.eta is None else self.eta), _rgb(1.0 if self.k is None else self.k)
+
+
+Material = Annotated[Union[Diffuse, Mirror, Glass, Conductor], Field(discriminator="type")]
 #: An object's material: a name from ``materials`` or an inline material.
 MaterialRef = Annotated[Union[Annotated[str, Tag("name")], Annotated[Material, Tag("inline")]],
                         Discriminator(lambda v: "name" if isinstance(v, str) else "inline")]
@@ -119,7 +244,29 @@ class Plane(_Strict):
     point: Vec3
     normal: Vec3
     material: MaterialRef
+    #: Texture u direction, projected onto the plane (default [1, 0, 0], or [0, 1, 0] when
+    #: |normal.x| > 0.9); v runs along normal x u.
+    u_axis: Optional[Vec3] = None
     _point = field_validator("point")(_check_coordinates)
+
+    @model_validator(mode="after")
+    def _u_axis_in_plane(self) -> "Plane":
+        if self.u_axis is not None:
+            n = np.asarray(self.normal, float) / _norm(self.normal)
+            a = np.asarray(self.u_axis, float)
+            t = a - np.dot(a, n) * n
+            if not np.linalg.norm(t) > 1e-9 * max(np.linalg.norm(a), 1e-300):
+                raise ValueError("u_axis: must not be parallel to the normal")
+        return self
+
+    def uv_frame(self) -> np.ndarray:
+        """(point, t, b): u = (p - point) . t, v = (p - point) . b."""
+        n = np.asarray(self.normal, float) / _norm(self.normal)
+        a = np.asarray(self.u_axis if self.u_axis is not None else
+                       ((0.0, 1.0, 0.0) if abs(n[0]) > 0.9 else (1.0, 0.0, 0.0)), float)
+        t = a - np.dot(a, n) * n
+        t /= np.linalg.norm(t)
+        return np.concatenate([np.asarray(self.point, float), t, np.cross(n, t)])
 
     @field_validator("normal")
     @classmethod
@@ -156,10 +303,21 @@ def _max_triangles() -> int:
     return meshes.limit(C.MAX_TRIANGLES, C.MAX_TRIANGLES_ENV)
 
 
+UV = tuple[float, float]
+#: Corner uvs of a triangle without texture coordinates: uv = its barycentrics (b1, b2).
+BARYCENTRIC_UVS = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+
 class Triangle(_Strict):
     type: Literal["triangle"]
     vertices: tuple[Vec3, Vec3, Vec3]
     material: MaterialRef
+    #: Texture coordinates of the three vertices; default: the barycentrics (b1, b2).
+    uvs: Optional[tuple[UV, UV, UV]] = None
+
+    def triangle_uvs(self) -> np.ndarray:
+        """(1, 3, 2)."""
+        return (BARYCENTRIC_UVS if self.uvs is None else np.asarray(self.uvs, float)).reshape(1, 3, 2)
 
     @field_validator("vertices")
     @classmethod
@@ -185,7 +343,11 @@ class Mesh(_Strict):
     file: Optional[str] = None
     material: MaterialRef
     transform: Optional[Transform] = None
+    #: Texture coordinates, one [u, v] per vertex (inline meshes; files bring their own: OBJ vt
+    #: with v flipped, PLY u/v or s/t); default: each triangle's barycentrics.
+    uvs: Optional[list[UV]] = None
     _triangles: np.ndarray = PrivateAttr(default_factory=lambda: np.empty((0, 3, 3)))
+    _uvs: Optional[np.ndarray] = PrivateAttr(default=None)
 
     @field_validator("vertices")
     @classmethod
@@ -203,8 +365,10 @@ class Mesh(_Strict):
             if base_dir is None:
                 raise ValueError("file: mesh files are only allowed in scene files and batch "
                                  "submissions; use inline vertices/faces")
+            if self.uvs is not None:
+                raise ValueError("uvs: a mesh file brings its own texture coordinates")
             try:
-                vertices, faces = meshes.load_mesh_file(Path(base_dir), self.file)
+                vertices, faces, uvs = meshes.load_mesh_file_uv(Path(base_dir), self.file)
             except ValueError as err:
                 raise ValueError(f"file: {err}") from None
         else:
@@ -225,10 +389,28 @@ class Mesh(_Strict):
                                  f"({C.MAX_TRIANGLES_ENV})")
             vertices = np.asarray(self.vertices, dtype=np.float64).reshape(-1, 3)
             faces = meshes.split_faces(self.faces)
+            uvs = None
+            if self.uvs is not None:
+                if len(self.uvs) != len(self.vertices):
+                    raise ValueError(f"uvs: must give one [u, v] per vertex ({len(self.vertices)}, "
+                                     f"not {len(self.uvs)})")
+                uvs = np.asarray(self.uvs, dtype=np.float64).reshape(-1, 2)
+        if uvs is not None:
+            self._uvs = uvs[faces]  # per corner, before the transform may reverse the winding
         if self.transform is not None:
-            vertices, faces = self.transform.apply(vertices, faces)
+            flipped = self.transform.apply(vertices, faces)
+            vertices, new_faces = flipped
+            if self._uvs is not None and not np.array_equal(new_faces, faces):
+                self._uvs = self._uvs[:, ::-1]  # a mirroring transform reversed each face
+            faces = new_faces
         self._triangles = vertices[faces]
         return self
+
+    def triangle_uvs(self) -> np.ndarray:
+        """(m, 3, 2): each triangle's corner uvs (barycentric corners where none are given)."""
+        if self._uvs is None:
+            return np.broadcast_to(BARYCENTRIC_UVS, (len(self._triangles), 3, 2))
+        return self._uvs
 
     def triangles(self) -> np.ndarray:
         """(m, 3, 3): every triangle's vertices, transform applied (degenerate ones included)."""
@@ -329,17 +511,33 @@ class Scene(_Strict):
                 known = ", ".join(sorted(self.materials)) or "none"
                 raise ValueError(f"objects[{i}].material: unknown material {obj.material!r} "
                                  f"(defined: {known})")
+        texels = 0
+        for m in self.materials.values():
+            for value in (getattr(m, "albedo", None), getattr(m, "specular_reflectance", None)):
+                if isinstance(value, ImageTexture):
+                    texels += value.texels().shape[0] * value.texels().shape[1]
+        for o in self.objects:
+            if not isinstance(o.material, str):
+                for value in (getattr(o.material, "albedo", None),
+                              getattr(o.material, "specular_reflectance", None)):
+                    if isinstance(value, ImageTexture):
+                        texels += value.texels().shape[0] * value.texels().shape[1]
+        from .textures import max_texels
+        if texels > max_texels():
+            raise ValueError(f"materials: {texels} image texels exceed the limit of {max_texels()} "
+                             f"per scene ({C.MAX_TEXELS_ENV}; 12 bytes each)")
         total = sum(len(o.triangles()) for o in self.objects if isinstance(o, (Triangle, Mesh)))
         if total > _max_triangles():
             raise ValueError(f"objects: {total} triangles exceed the limit of {_max_triangles()} per "
                              f"scene ({C.MAX_TRIANGLES_ENV})")
         return self
 
-    def material_of(self, obj) -> Diffuse | Mirror | Glass:
+    def material_of(self, obj) -> Diffuse | Mirror | Glass | Conductor:
         return self.materials[obj.material] if isinstance(obj.material, str) else obj.material
 
 
-_HIDDEN_LOC = ("sphere", "plane", "triangle", "mesh", "diffuse", "mirror", "glass", "name", "inline")
+_HIDDEN_LOC = ("sphere", "plane", "triangle", "mesh", "diffuse", "mirror", "glass", "conductor", "name",
+               "inline", "texture", "color", "checkerboard", "image")
 
 
 def error_path(loc: tuple) -> str:

@@ -26,7 +26,9 @@ TEMPLATE = Path(__file__).parent / "kernels" / "integrator.py"
 _FEATURE_BLOCK = re.compile(r"# --- features:.*?# --- end features ---", re.S)
 _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFFUSE",
           "mirror": "HAS_MIRROR", "glass": "HAS_GLASS", "emission": "HAS_EMISSION", "nee": "HAS_NEE",
-          "triangles": "HAS_TRIANGLES", "bvh": "HAS_BVH", "triangle_lights": "HAS_TRIANGLE_LIGHTS"}
+          "triangles": "HAS_TRIANGLES", "bvh": "HAS_BVH", "triangle_lights": "HAS_TRIANGLE_LIGHTS",
+          "conductor": "HAS_CONDUCTOR", "rough_glass": "HAS_ROUGH_GLASS",
+          "checkerboard": "HAS_CHECKERBOARD", "images": "HAS_IMAGES"}
 _loaded: dict[Features, object] = {}
 _loading = threading.Lock()  # one import (and compile) of a variant at a time per process
 
@@ -39,7 +41,7 @@ def variant_source(features: Features) -> str:
     # The copy lives outside the package: make its relative imports absolute.
     src = re.sub(r"^from \.\. import", "from tracer import", src, flags=re.M)
     src = re.sub(r"^from \. import", "from tracer.kernels import", src, flags=re.M)
-    return re.sub(r"^from \.(\w+) import", r"from tracer.kernels.\1 import", src, flags=re.M)
+    return re.sub(r"^from \.([\w.]+) import", r"from tracer.kernels.\1 import", src, flags=re.M)
 
 
 def kernel_module(features: Features):

@@ -8,6 +8,8 @@ SHAPE_PLANE = 1
 MAT_DIFFUSE = 0
 MAT_MIRROR = 1
 MAT_GLASS = 2
+MAT_CONDUCTOR = 3    # smooth or rough (roughness > 0)
+MAT_ROUGH_GLASS = 4  # glass with roughness > 0
 
 # Fresnel
 FRESNEL_EXACT = 0

@@ -13,7 +13,10 @@ Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``)
               light_cdf[nl], light_probability[nl] (choice by power), light_area[nl];
               bvh_bounds[nn, 6], bvh_nodes[nn, 3], bvh_prims[nb] (tracer.bvh);
               inside the kernels also the BVH traversal stack, appended by with_stack)
-  materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
+  materials = (kind[nm]; albedo[nm, 3] (a conductor's specular_reflectance); emission[nm, 3];
+               ior[nm]; fresnel[nm]; emissive[nm]; roughness[nm]; conductor eta[nm, 3], k[nm, 3];
+               and for textures (kernels/textures.py): the texture of each material's albedo
+               [nm] (-1: none), texture params, texels, plane uv frames[np, 9], triangle uvs[nt, 6])
 Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
 """
 import math
@@ -23,6 +26,9 @@ import numpy as np
 from .. import constants as C
 from . import codes
 from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
+from .bsdfs.conductor import fresnel_rgb
+from .bsdfs.glossy import glossy_eval, glossy_sample
+from .textures import plane_uv, sphere_uv, texture_value, triangle_uv
 from .camera import camera_direction
 from .jit import kernel
 from .bvh import bvh_closest, with_stack
@@ -43,7 +49,12 @@ HAS_NEE = True
 HAS_TRIANGLES = True
 HAS_BVH = True
 HAS_TRIANGLE_LIGHTS = True
+HAS_CONDUCTOR = True
+HAS_ROUGH_GLASS = True
+HAS_CHECKERBOARD = True
+HAS_IMAGES = True
 # --- end features ---
+HAS_TEXTURES = HAS_CHECKERBOARD or HAS_IMAGES
 
 INF = math.inf
 #: Columns of a path log row: depth, object id, t, hit point (3), material kind, throughput
@@ -174,8 +185,10 @@ def light_pdf(geometry, p, light_index, dist, cos_light):
 
 
 @kernel
-def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
-    """One light sample for next-event estimation at the diffuse point o (facing normal n):
+def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2, m, wo, eta_rel):
+    """One light sample for next-event estimation at the point o (facing normal n) of a
+    diffuse or rough surface of material m (wo: back along the arriving ray; eta_rel: a
+    dielectric's n(other side) / n(this side); albedo: the reflectance that tints it):
     (direction wi, the light's object id, its contribution / throughput if nothing blocks wi,
     MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
     carries nothing and no shadow ray is needed).
@@ -214,10 +227,19 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
         else:
             p_light = cone_pdf(omc) / nl
         m_light = sphere_material[s]
-    p_bsdf = diffuse_pdf(cos_l, dmode)
-    weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
+    if (HAS_CONDUCTOR or HAS_ROUGH_GLASS) and materials[0][m] != codes.MAT_DIFFUSE:
+        # Lights on the side the ray arrived from only: a BSDF sample through a dielectric
+        # carries its full weight (trace_tile sets no bsdf_pdf for it).
+        ce, ck = materials[7][m], materials[8][m]
+        fc, p_bsdf = glossy_eval(materials[0][m], materials[6][m], eta_rel, (ce[0], ce[1], ce[2]),
+                                 (ck[0], ck[1], ck[2]), albedo, n, wo, wi)
+        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)
+        f = scale(fc, weight)
+    else:
+        p_bsdf = diffuse_pdf(cos_l, dmode)
+        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
+        f = scale(albedo, INV_PI * cos_l * weight)
     emission = materials[2][m_light]
-    f = scale(albedo, INV_PI * cos_l * weight)
     return wi, s, (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), ok
 
 
@@ -241,7 +263,9 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
     spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
     tris, tri_material, tri_light = geometry[6], geometry[7], geometry[8]
     nt = tris.shape[0]
-    kind, albedos, emissions, iors, fresnels, emissive = materials
+    kind, albedos, emissions, iors, fresnels, emissive = materials[:6]
+    roughs, cond_etas, cond_ks = materials[6], materials[7], materials[8]
+    mat_tex, tex_params, texels, plane_frames, tri_uvs = materials[9:14]
     width = iparams[codes.I_WIDTH]
     height = iparams[codes.I_HEIGHT]
     sampler = iparams[codes.I_SAMPLER]
@@ -340,16 +364,30 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     entering = dot(d, n) < 0.0
                     nf = n if entering else scale(n, -1.0)
                     mk = kind[m]
-                    if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+                    # The reflectance that tints the surface: its albedo, or its texture at p.
+                    if HAS_TEXTURES and mat_tex[m] >= 0:
+                        if HAS_SPHERES and hit < ns:
+                            tu, tv = sphere_uv(spheres[hit, 0], spheres[hit, 1], spheres[hit, 2],
+                                               spheres[hit, 3], p)
+                        elif HAS_TRIANGLES and hit < ns + nt:
+                            tu, tv = triangle_uv(tris, tri_uvs, hit - ns, p)
+                        else:
+                            tu, tv = plane_uv(plane_frames, hit - ns - nt, p)
+                        refl = texture_value(tex_params, texels, mat_tex[m], tu, tv,
+                                             HAS_CHECKERBOARD, HAS_IMAGES)
+                    else:
                         a = albedos[m]
-                        albedo = (a[0], a[1], a[2])
+                        refl = (a[0], a[1], a[2])
+                    if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+                        albedo = refl
                         o = spawn(p, nf, t, nf)
                         if HAS_NEE and max_component(albedo) > 0.0:
                             wi, light, direct, lit = light_sample(
                                 geometry, materials, o, nf, albedo, dmode,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V))
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
+                                m, d, 1.0)
                             if lit:
                                 rays += 1
                                 if light_visible(geometry, o, wi, hit, not entering, light):
@@ -360,11 +398,47 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         throughput = mul(throughput, scale(albedo, wfactor))
                         bsdf_pdf = pdf if HAS_NEE else 0.0
                     elif HAS_MIRROR and mk == codes.MAT_MIRROR:
-                        a = albedos[m]
                         d = reflect(d, nf)
-                        throughput = mul(throughput, (a[0], a[1], a[2]))
+                        throughput = mul(throughput, refl)
                         o = spawn(p, n, t, d)
                         bsdf_pdf = 0.0
+                    elif (HAS_CONDUCTOR and mk == codes.MAT_CONDUCTOR) or (
+                            HAS_ROUGH_GLASS and mk == codes.MAT_ROUGH_GLASS):
+                        ce, ck = cond_etas[m], cond_ks[m]
+                        spec = refl
+                        eta_c, k_c = (ce[0], ce[1], ce[2]), (ck[0], ck[1], ck[2])
+                        alpha = roughs[m]
+                        eta_rel = iors[m] if entering else 1.0 / iors[m]  # n(other) / n(this)
+                        wo = scale(d, -1.0)
+                        if alpha == 0.0:
+                            # A smooth conductor: a mirror tinted by the exact Fresnel term.
+                            d = reflect(d, nf)
+                            throughput = mul(throughput, mul(spec, fresnel_rgb(dot(wo, nf), eta_c, k_c)))
+                            o = spawn(p, n, t, d)
+                            bsdf_pdf = 0.0
+                        else:
+                            o = spawn(p, nf, t, nf)
+                            if HAS_NEE:
+                                wi, light, direct, lit = light_sample(
+                                    geometry, materials, o, nf, spec, dmode,
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
+                                    m, wo, eta_rel)
+                                if lit:
+                                    rays += 1
+                                    if light_visible(geometry, o, wi, hit, not entering, light):
+                                        radiance = add(radiance, mul(throughput, direct))
+                            d, weight, pdf, refracted = glossy_sample(
+                                mk, alpha, eta_rel, eta_c, k_c, spec, nf, wo,
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_V),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_CHOICE))
+                            throughput = mul(throughput, weight)
+                            bsdf_pdf = pdf if HAS_NEE and not refracted else 0.0
+                            if refracted:
+                                eta_scale *= eta_rel * eta_rel  # as smooth glass's 1 / eta^2
+                                o = spawn(p, n, t, d)
                     elif HAS_GLASS:
                         ior = iors[m]
                         eta = 1.0 / ior if entering else ior  # n_incident / n_transmitted
