@@ -382,9 +382,11 @@ def output_hygiene() -> list[Result]:
                    f.invalid > 0 and clean and len(f.invalid_samples) == 8 and replay_invalid)]
 
 
+from tests import stability_materials  # noqa: E402 (it reads Result and _z_agreement from here)
+
 FAST_CASES = [large_sphere, small_far_sphere, scale_invariance, giant_sphere_walls, dielectrics,
               stiff_furnace, emission_extremes, degenerate_input, parallel_and_on_surface,
-              long_sequences, output_hygiene]
+              long_sequences, output_hygiene, *stability_materials.CASES]
 
 
 def slow_cases():

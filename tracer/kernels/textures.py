@@ -13,6 +13,8 @@ its bottom-right; bilinear filtering puts texel centres at (i + 1/2) / width (Mi
 """
 import math
 
+import numpy as np
+
 from .jit import kernel
 
 TEX_CHECKERBOARD = 0
@@ -77,11 +79,12 @@ def triangle_uv(tris, uvs, k, p):
 
 @kernel
 def _wrap(i, n, mode):
-    """Texel index i (a whole float, any magnitude) wrapped into [0, n) as an int."""
+    """Texel index i (a whole float, any magnitude) wrapped into [0, n) as an int. (np.floor, not
+    math.floor: in Numba math.floor returns an int64, which overflows at huge coordinates.)"""
     if mode == WRAP_REPEAT:
-        i = i - n * math.floor(i / n)
+        i = i - n * np.floor(i / n)
     elif mode == WRAP_MIRROR:
-        i = i - 2.0 * n * math.floor(i / (2.0 * n))
+        i = i - 2.0 * n * np.floor(i / (2.0 * n))
         if i >= n:
             i = 2.0 * n - 1.0 - i
     return int(min(max(i, 0.0), n - 1.0))  # clamp (also what rounding at huge |i| may need)
@@ -102,13 +105,13 @@ def texture_value(params, texels, t, u, v, checkerboard, image):
     u = u * params[t, T_SCALE_U]
     v = v * params[t, T_SCALE_V]
     if checkerboard and (not image or params[t, T_KIND] == TEX_CHECKERBOARD):
-        c = T_COLOR0 if ((u - math.floor(u)) > 0.5) != ((v - math.floor(v)) > 0.5) else T_COLOR1
+        c = T_COLOR0 if ((u - np.floor(u)) > 0.5) != ((v - np.floor(v)) > 0.5) else T_COLOR1
         return params[t, c], params[t, c + 1], params[t, c + 2]
     w, h = params[t, T_WIDTH], params[t, T_HEIGHT]
     if params[t, T_FILTER] == FILTER_NEAREST:
-        return _texel(params, texels, t, math.floor(u * w), math.floor(v * h))
+        return _texel(params, texels, t, np.floor(u * w), np.floor(v * h))
     x, y = u * w - 0.5, v * h - 0.5
-    x0, y0 = math.floor(x), math.floor(y)
+    x0, y0 = np.floor(x), np.floor(y)
     fx, fy = x - x0, y - y0
     a = _texel(params, texels, t, x0, y0)
     b = _texel(params, texels, t, x0 + 1.0, y0)
