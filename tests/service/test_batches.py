@@ -20,7 +20,8 @@ from tracer import read_image
 
 #: A small budget so the example course renders in seconds.
 BUDGET = ["--spp", "8", "--size", "48x48", "--workers", "2", "--quiet"]
-VALID = {"ada", "bjørn", "chen", "jo", "lena"}  # lena: a mesh from an OBJ file
+VALID = {"ada", "bjørn", "chen", "jo", "lena", "nora", "oscar"}  # lena: a mesh from an OBJ file;
+# nora: a textured OBJ (vt, a PNG texture, a checkerboard floor); oscar: conductors, rough glass
 
 
 def paintfarm(*args, check=True, env=None):
@@ -37,10 +38,10 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
     run = paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3")
     assert run.returncode == 0
     last = run.stdout.strip().splitlines()[-1]
-    assert re.fullmatch(rf"batch: 12 submissions: 5 done, 7 invalid, 0 failed, 0 canceled in "
+    assert re.fullmatch(rf"batch: 14 submissions: 7 done, 7 invalid, 0 failed, 0 canceled in "
                         rf"[0-9.]+ s; report in {re.escape(str(out))}", last), last
     report = read_csv(out / "report.csv")
-    assert len(report) == 12
+    assert len(report) == 14
     st = statuses(report)
     assert {k for k, v in st.items() if v == "done"} == VALID
     assert all(v == "invalid" for k, v in st.items() if k not in VALID)
@@ -149,7 +150,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         b = wait_batch(c, r.json()["id"])
         rows = {s["student"]: s for s in b["submissions"]}
         assert b["status"] == "done" and b["progress"] == 1.0
-        assert b["counts"]["done"] == 5 and b["counts"]["invalid"] == len(rows) - 5
+        assert b["counts"]["done"] == 7 and b["counts"]["invalid"] == len(rows) - 7
         assert "refused as a zip bomb" in rows["bomb"]["errors"][0]
         assert any("path escapes" in e for s in rows.values() for e in s["errors"])
         for s in rows.values():
@@ -161,7 +162,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert report.status_code == 200 and report.headers["content-type"].startswith("text/csv")
         table = list(csv.DictReader(io.StringIO(report.content.decode("utf-8-sig"))))
         assert {t["student"] for t in table} == set(rows)
-        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 5
+        assert c.get(f"/batches/{b['id']}/report.json").json()["counts"]["done"] == 7
         sheet = c.get(f"/batches/{b['id']}/contact_sheet.png")
         assert sheet.headers["content-type"] == "image/png" and sheet.content[:4] == b"\x89PNG"
         results = zipfile.ZipFile(io.BytesIO(c.get(f"/batches/{b['id']}/results.zip").content))
@@ -193,7 +194,7 @@ def test_cli_batch_on_a_server_downloads_the_same_report(server, tmp_path):
     out = tmp_path / "remote"
     run = paintfarm("batch", str(COURSE), "-o", str(out), "--server", server.url, "--spp", "8",
                     "--size", "48x48", "--seed", "3", "--quiet")
-    assert run.stdout.strip().splitlines()[-1].startswith("batch: 12 submissions: 5 done, 7 invalid")
+    assert run.stdout.strip().splitlines()[-1].startswith("batch: 14 submissions: 7 done, 7 invalid")
     assert {r["student"] for r in read_csv(out / "report.csv")} == {
         p.name.removesuffix(".json") for p in COURSE.iterdir()}
     local = tmp_path / "local"

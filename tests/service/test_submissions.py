@@ -43,9 +43,10 @@ def files_outside(tmp_path: Path, inside: Path) -> list[Path]:
 def test_every_error_class_of_the_example_course_is_one_submission_s_result(tmp_path):
     r = rows(COURSE, tmp_path)
     assert sorted(r) == ["ada", "bjørn", "chen", "dmitri", "eve", "farah", "gus", "hana", "ivan",
-                         "jo", "lena", "mallory"]
+                         "jo", "lena", "mallory", "nora", "oscar"]
     valid = {k for k, (errors, _, _) in r.items() if not errors}
-    assert valid == {"ada", "bjørn", "chen", "jo", "lena"}  # jo's file starts with a UTF-8 BOM
+    # jo's file starts with a UTF-8 BOM; nora brings an OBJ with vt and a PNG texture; oscar metals
+    assert valid == {"ada", "bjørn", "chen", "jo", "lena", "nora", "oscar"}
     assert r["mallory"][0] == ["scene.objects[9].file: '../lena/tetra.obj' leaves the scene's folder"]
     assert r["dmitri"][0] == ["scene: not valid JSON (line 202 column 2: Expecting property name "
                               "enclosed in double quotes)"]

@@ -80,7 +80,7 @@ def test_checkerboard_rule_and_scale():
     assert tuple(_lookup(params, texels, 0.3, 0.05)) == (1, 0, 0)   # (0.6, 0.2): differ -> color0
     assert tuple(_lookup(params, texels, 0.3, 0.15)) == (0, 0, 1)   # (0.6, 0.6): same
     assert tuple(_lookup(params, texels, -0.1, 0.05)) == (1, 0, 0)  # frac(-0.2) = 0.8
-    for u in (1e12, -1e30, 1e300):
+    for u in (1e12, -1e30, 1e300, math.inf, math.nan):
         assert np.isfinite(_lookup(params, texels, u, u)).all()
 
 
@@ -101,9 +101,23 @@ def test_image_lookup_filters_and_wraps():
     np.testing.assert_allclose(_lookup(bil, texels, 1.5 / 3, 0.5 / 2), (1, 0, 7), atol=1e-12)
     np.testing.assert_allclose(_lookup(bil, texels, 1.0 / 3, 1.0 / 2), (0.5, 0.5, 7), atol=1e-12)
     for params in (near, clamp, mirror, bil, _image_params(3, 2, su=1e8, sv=1e-4)):
-        for u in (1e15, -1e30, 1e300, -0.0):
+        for u in (1e15, -1e30, 1e300, -0.0, math.inf, -math.inf, math.nan):
             value = _lookup(params, texels, u, 0.3)
             assert np.isfinite(value).all() and value[2] == pytest.approx(7)
+
+
+def test_tiny_and_huge_images():
+    one = np.array([[0.25, 0.5, 0.75]], dtype=np.float32)
+    for filt in (T.FILTER_NEAREST, T.FILTER_BILINEAR):
+        for wrap in (T.WRAP_REPEAT, T.WRAP_CLAMP, T.WRAP_MIRROR):
+            for u in (0.0, 0.5, -7.3, 1e9):
+                np.testing.assert_allclose(_lookup(_image_params(1, 1, filt, wrap), one, u, u),
+                                           one[0], rtol=1e-7)
+    w = 1 << 16  # a 65536 x 1 strip: texel x holds x / w
+    strip = np.repeat((np.arange(w, dtype=np.float32) / w)[:, None], 3, axis=1)
+    near = _image_params(w, 1)
+    for x in (0, 1, 12345, w - 1):
+        assert _lookup(near, strip, (x + 0.5) / w, 0.5)[0] == pytest.approx(x / w)
 
 
 def _write(path, pixels, fmt):

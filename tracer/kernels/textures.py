@@ -87,7 +87,13 @@ def _wrap(i, n, mode):
         i = i - 2.0 * n * np.floor(i / (2.0 * n))
         if i >= n:
             i = 2.0 * n - 1.0 - i
-    return int(min(max(i, 0.0), n - 1.0))  # clamp (also what rounding at huge |i| may need)
+    # Clamp (also what rounding at huge |i| may need); written so that NaN (an infinite
+    # coordinate) lands on 0 too: min/max pass NaN through, and int(NaN) indexes anywhere.
+    if not i > 0.0:
+        return 0
+    if not i < n - 1.0:
+        return int(n) - 1
+    return int(i)
 
 
 @kernel
@@ -113,6 +119,10 @@ def texture_value(params, texels, t, u, v, checkerboard, image):
     x, y = u * w - 0.5, v * h - 0.5
     x0, y0 = np.floor(x), np.floor(y)
     fx, fy = x - x0, y - y0
+    if not fx >= 0.0:  # an infinite coordinate: inf - inf
+        fx = 0.0
+    if not fy >= 0.0:
+        fy = 0.0
     a = _texel(params, texels, t, x0, y0)
     b = _texel(params, texels, t, x0 + 1.0, y0)
     c = _texel(params, texels, t, x0, y0 + 1.0)
