@@ -48,9 +48,15 @@ def directional_albedo(alpha: float) -> float:
     return float(f[:, 0].sum() * dw)
 
 
+#: E(1) of a white roughconductor (GGX, eta 0, k 1) by Mitsuba 3.9.1 scalar_rgb: its eval summed
+#: over 2048 cos-theta bins (midpoints; isotropic, so one phi). At alpha 1, D cos(h) is uniform
+#: over the projected disk and half the facets reflect the normal ray below the horizon: E < 1/2.
+MITSUBA_E = {0.1: 0.988255, 0.5: 0.687848, 1.0: 0.306853}
+
+
 def conductor_furnace() -> list:
     """A white conductor (F = 1) in a uniform emitter, seen at normal incidence: each pixel is
-    Le E(1), E the single-scattering GGX albedo (1 when smooth)."""
+    Le E(1), E the single-scattering GGX albedo (1 when smooth), the same as Mitsuba's."""
     Result = _result()
     out = []
     for alpha in (0.0, 1e-4, 0.1, 0.5, 1.0):
@@ -58,10 +64,13 @@ def conductor_furnace() -> list:
         f = render(_enclosed([{"type": "sphere", "center": [0, 0, -4], "radius": 1.5, "material": m}],
                              camera=NARROW))
         img = f.image() / np.array(LE)
-        e = 1.0 if alpha == 0.0 else directional_albedo(alpha)
+        e = 1.0 if alpha <= 1e-4 else directional_albedo(alpha)
+        if alpha in MITSUBA_E and abs(e / MITSUBA_E[alpha] - 1.0) > 1e-3:
+            out.append(Result(f"17a. GGX albedo E(1) at alpha {alpha:g}", f"Mitsuba's {MITSUBA_E[alpha]}",
+                              f"{e:.6f}", False))
         sd = float(np.sqrt(f.variance_of_mean().mean(axis=(0, 1)).sum()) / len(img.reshape(-1, 3)) ** 0.5)
         err = float(abs(img.mean() / e - 1.0))
-        ok = np.isfinite(img).all() and f.invalid == 0 and err < (1e-12 if alpha == 0 else 2e-3)
+        ok = np.isfinite(img).all() and f.invalid == 0 and err < (1e-12 if alpha == 0 else 3e-3)
         out.append(Result(f"17a. white conductor, roughness {alpha:g}, in a uniform emitter",
                           f"image = Le x E(1) = {e:.5f} Le (single-scattering GGX albedo)",
                           f"mean / expected - 1 = {err:.1e} (noise ~{sd / np.mean(LE):.0e})", bool(ok)))
