@@ -196,12 +196,14 @@ def test_chi2_rejects_a_wrong_roughness():
 
 
 def test_total_internal_reflection_inside_rough_glass():
-    """From inside glass (eta = 1/1.5) at grazing incidence most facets reflect totally: no
-    refracted sample, the weight never exceeds 1 and nothing non-finite comes out."""
+    """From inside glass (eta = 1/1.5) at grazing incidence most facets reflect totally: few
+    refracted samples, reflected weights <= 1, refracted ones <= n^2 (radiance leaving glass),
+    and nothing non-finite."""
     wo = _dir(0.05)
     wi, weight, pdf = _sample_many(1, 0.1, 1 / 1.5, wo, np.random.default_rng(2).random((50_000, 3)))
     assert np.isfinite(wi).all() and np.isfinite(weight).all() and np.isfinite(pdf).all()
-    assert (weight <= 1.0 + 1e-12).all()
+    assert (weight[wi[:, 2] > 0] <= 1.0 + 1e-12).all()
+    assert (weight <= 1.5 ** 2 + 1e-12).all()
     assert np.mean(wi[weight > 0, 2] < 0) < 0.05
 
 
