@@ -142,10 +142,10 @@ def texture_extremes() -> list:
     out = []
     for s, expected in ((1e-4, 1.0 / (1.0 - 0.1)), (1e8, 1.0 / (1.0 - 0.5))):
         enc = {"type": "diffuse", "emission": 1.0, "albedo": {
-            "texture": "checkerboard", "color0": 0.9, "color1": 0.1, "scale": s}}
+            "texture": "checkerboard", "color0": 0.1, "color1": 0.9, "scale": s}}
         f = render(_enclosed([], enclosure=enc, spp=64, size=8))
         img = f.image()
-        # 1e-4: every (u', v') < 1e-4, the same cell: color1 everywhere, Le / (1 - 0.1).
+        # 1e-4: every (u', v') < 1e-4, the same cell: color0 everywhere, Le / (1 - 0.1).
         # 1e8: cells far below a pixel, albedo 0.5 on average: ~Le / (1 - 0.5).
         tol = 0.01 if s < 1 else 0.05
         err = float(abs(img.mean() / expected - 1.0))

@@ -77,7 +77,7 @@ def _check_scale(v):
 
 
 class Checkerboard(_Strict):
-    """Mitsuba's checkerboard: color0 where frac(u') > 1/2 and frac(v') > 1/2 differ, else
+    """Mitsuba 3.9.1's checkerboard: color0 where frac(u') > 1/2 and frac(v') > 1/2 agree, else
     color1, (u', v') = scale * (u, v)."""
     texture: Literal["checkerboard"]
     color0: Color = 0.4

@@ -75,11 +75,12 @@ def test_checkerboard_rule_and_scale():
     m = compile_scene(sc).materials
     params, texels = m[10], m[11]
     assert m[9][0] == 0 and compile_scene(sc).features.checkerboard
-    # (u', v') = (2u, 4v): color0 where frac(u') > 1/2 and frac(v') > 1/2 differ.
-    assert tuple(_lookup(params, texels, 0.1, 0.05)) == (0, 0, 1)   # (0.2, 0.2): same -> color1
-    assert tuple(_lookup(params, texels, 0.3, 0.05)) == (1, 0, 0)   # (0.6, 0.2): differ -> color0
-    assert tuple(_lookup(params, texels, 0.3, 0.15)) == (0, 0, 1)   # (0.6, 0.6): same
-    assert tuple(_lookup(params, texels, -0.1, 0.05)) == (1, 0, 0)  # frac(-0.2) = 0.8
+    # (u', v') = (2u, 4v): color0 where frac(u') > 1/2 and frac(v') > 1/2 agree (Mitsuba 3.9.1:
+    # its checkerboard gives color0 at uv (0.25, 0.25) and (0.75, 0.75), color1 at (0.75, 0.25)).
+    assert tuple(_lookup(params, texels, 0.1, 0.05)) == (1, 0, 0)   # (0.2, 0.2): agree -> color0
+    assert tuple(_lookup(params, texels, 0.3, 0.05)) == (0, 0, 1)   # (0.6, 0.2): differ -> color1
+    assert tuple(_lookup(params, texels, 0.3, 0.15)) == (1, 0, 0)   # (0.6, 0.6): agree
+    assert tuple(_lookup(params, texels, -0.1, 0.05)) == (0, 0, 1)  # frac(-0.2) = 0.8
     for u in (1e12, -1e30, 1e300, math.inf, math.nan):
         assert np.isfinite(_lookup(params, texels, u, u)).all()
 

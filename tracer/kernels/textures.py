@@ -7,8 +7,10 @@ barycentrics (corners (0, 0), (1, 0), (0, 1) when it has none: uv = (b1, b2)).
 
 Texture table (tracer.compile): params[nt, N_TEX_PARAMS] (columns below) and texels[n, 3]
 (float32, linear RGB, every image's rows one after another, row 0 the image's top).
-A checkerboard is color0 where frac(u') > 1/2 and frac(v') > 1/2 differ, else color1, with
-(u', v') = scale * (u, v). An image maps (u', v') = (0, 0) to its top-left corner, (1, 1) to
+A checkerboard is color0 where frac(u') > 1/2 and frac(v') > 1/2 agree, else color1, with
+(u', v') = scale * (u, v): what Mitsuba 3.9.1's checkerboard evaluates (color0 at uv (1/4, 1/4)).
+The issue's text says "differ" (older Mitsuba 3 code); the references are Mitsuba 3.9.1's.
+An image maps (u', v') = (0, 0) to its top-left corner, (1, 1) to
 its bottom-right; bilinear filtering puts texel centres at (i + 1/2) / width (Mitsuba's bitmap).
 """
 import math
@@ -111,7 +113,7 @@ def texture_value(params, texels, t, u, v, checkerboard, image):
     u = u * params[t, T_SCALE_U]
     v = v * params[t, T_SCALE_V]
     if checkerboard and (not image or params[t, T_KIND] == TEX_CHECKERBOARD):
-        c = T_COLOR0 if ((u - np.floor(u)) > 0.5) != ((v - np.floor(v)) > 0.5) else T_COLOR1
+        c = T_COLOR0 if ((u - np.floor(u)) > 0.5) == ((v - np.floor(v)) > 0.5) else T_COLOR1
         return params[t, c], params[t, c + 1], params[t, c + 2]
     w, h = params[t, T_WIDTH], params[t, T_HEIGHT]
     if params[t, T_FILTER] == FILTER_NEAREST:
