@@ -207,3 +207,18 @@ def test_mesh_uvs_inline_and_obj_vt_flipped(tmp_path):
     with pytest.raises(SceneError, match=r"uvs: must give one \[u, v\] per vertex"):
         parse_scene({"objects": [{"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]],
                                   "faces": [[0, 1, 2]], "uvs": [[0.5, 0.5]], "material": {"type": "diffuse"}}]})
+
+
+@pytest.mark.parametrize("names", [("u", "v"), ("s", "t")])
+def test_ply_uvs_as_written(tmp_path, names):
+    a, b = names
+    (tmp_path / "t.ply").write_text(
+        f"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        f"property float {a}\nproperty float {b}\nelement face 1\nproperty list uchar int vertex_indices\n"
+        "end_header\n0 0 0 0.125 0.25\n1 0 0 0.375 0.5\n0 1 0 0.625 0.75\n3 0 1 2\n")
+    sc = parse_scene({"objects": [{"type": "mesh", "file": "t.ply", "material": {"type": "diffuse"}}]},
+                     base_dir=tmp_path)
+    np.testing.assert_allclose(sc.objects[0].triangle_uvs(), [[[0.125, 0.25], [0.375, 0.5], [0.625, 0.75]]])
+    with pytest.raises(SceneError, match="uvs: a mesh file brings its own texture coordinates"):
+        parse_scene({"objects": [{"type": "mesh", "file": "t.ply", "uvs": [[0, 0]] * 3,
+                                  "material": {"type": "diffuse"}}]}, base_dir=tmp_path)
