@@ -68,12 +68,16 @@ def conductor_furnace() -> list:
         if alpha in MITSUBA_E and abs(e / MITSUBA_E[alpha] - 1.0) > 1e-3:
             out.append(Result(f"17a. GGX albedo E(1) at alpha {alpha:g}", f"Mitsuba's {MITSUBA_E[alpha]}",
                               f"{e:.6f}", False))
-        sd = float(np.sqrt(f.variance_of_mean().mean(axis=(0, 1)).sum()) / len(img.reshape(-1, 3)) ** 0.5)
-        err = float(abs(img.mean() / e - 1.0))
-        ok = np.isfinite(img).all() and f.invalid == 0 and err < (1e-12 if alpha == 0 else 3e-3)
+        # The standard error of the red channel's mean over the pixels, in units of Le (the three
+        # channels of a white metal's sample are one number times Le: one channel says it all).
+        red = img[:, :, 0]
+        se = float(np.sqrt(f.variance_of_mean()[:, :, 0].sum()) / LE[0] / red.size)
+        z = float((red.mean() - e) / max(se, 1e-300))
+        ok = (np.isfinite(img).all() and f.invalid == 0 and np.allclose(img, img[:, :, :1], rtol=1e-12)
+              and (abs(red.mean() - e) < 1e-9 or abs(z) < 4.0))
         out.append(Result(f"17a. white conductor, roughness {alpha:g}, in a uniform emitter",
-                          f"image = Le x E(1) = {e:.5f} Le (single-scattering GGX albedo)",
-                          f"mean / expected - 1 = {err:.1e} (noise ~{sd / np.mean(LE):.0e})", bool(ok)))
+                          f"image = Le x E(1) = {e:.5f} Le (single-scattering GGX albedo): |z| < 4",
+                          f"mean {red.mean():.5f} Le, z = {z:.2f} (standard error {se:.1e})", bool(ok)))
     return out
 
 
