@@ -185,10 +185,14 @@ def light_pdf(geometry, p, light_index, dist, cos_light):
 
 
 @kernel
-def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2, m, wo, eta_rel):
+def light_sample(geometry, emissions, o, n, albedo, dmode, u_choice, u1, u2, mk, alpha, eta_c, k_c,
+                 wo, eta_rel):
     """One light sample for next-event estimation at the point o (facing normal n) of a
-    diffuse or rough surface of material m (wo: back along the arriving ray; eta_rel: a
-    dielectric's n(other side) / n(this side); albedo: the reflectance that tints it):
+    diffuse or rough surface of kind mk (for a rough one: GGX alpha, a conductor's eta_c and
+    k_c, a dielectric's eta_rel = n(other side) / n(this side); wo back along the arriving ray;
+    albedo: the reflectance that tints it). It takes the emission array alone, not the
+    materials tuple: each array of a tuple a helper receives costs reference counting per call.
+    Returns
     (direction wi, the light's object id, its contribution / throughput if nothing blocks wi,
     MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
     carries nothing and no shadow ray is needed).
@@ -227,19 +231,17 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2, m, 
         else:
             p_light = cone_pdf(omc) / nl
         m_light = sphere_material[s]
-    if (HAS_CONDUCTOR or HAS_ROUGH_GLASS) and materials[0][m] != codes.MAT_DIFFUSE:
+    if (HAS_CONDUCTOR or HAS_ROUGH_GLASS) and mk != codes.MAT_DIFFUSE:
         # Lights on the side the ray arrived from only: a BSDF sample through a dielectric
         # carries its full weight (trace_tile sets no bsdf_pdf for it).
-        ce, ck = materials[7][m], materials[8][m]
-        fc, p_bsdf = glossy_eval(materials[0][m], materials[6][m], eta_rel, (ce[0], ce[1], ce[2]),
-                                 (ck[0], ck[1], ck[2]), albedo, n, wo, wi)
+        fc, p_bsdf = glossy_eval(mk, alpha, eta_rel, eta_c, k_c, albedo, n, wo, wi)
         weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)
         f = scale(fc, weight)
     else:
         p_bsdf = diffuse_pdf(cos_l, dmode)
         weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
         f = scale(albedo, INV_PI * cos_l * weight)
-    emission = materials[2][m_light]
+    emission = emissions[m_light]
     return wi, s, (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), ok
 
 
@@ -383,11 +385,11 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         o = spawn(p, nf, t, nf)
                         if HAS_NEE and max_component(albedo) > 0.0:
                             wi, light, direct, lit = light_sample(
-                                geometry, materials, o, nf, albedo, dmode,
+                                geometry, emissions, o, nf, albedo, dmode,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
-                                m, d, 1.0)
+                                mk, 0.0, refl, refl, d, 1.0)
                             if lit:
                                 rays += 1
                                 if light_visible(geometry, o, wi, hit, not entering, light):
@@ -420,11 +422,11 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                             o = spawn(p, nf, t, nf)
                             if HAS_NEE:
                                 wi, light, direct, lit = light_sample(
-                                    geometry, materials, o, nf, spec, dmode,
+                                    geometry, emissions, o, nf, spec, dmode,
                                     sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
                                     sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
                                     sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
-                                    m, wo, eta_rel)
+                                    mk, alpha, eta_c, k_c, wo, eta_rel)
                                 if lit:
                                     rays += 1
                                     if light_visible(geometry, o, wi, hit, not entering, light):
