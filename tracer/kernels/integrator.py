@@ -16,7 +16,10 @@ Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``)
               inside the kernels also the BVH traversal stack, inserted by with_stack;
               then the environment's arrays, from ENV_FRAME on (kernels/environment.py); with
               an environment, light_cdf and light_probability have one more entry, last: its)
-  materials = (kind[nm]; albedo[nm, 3]; emission[nm, 3]; ior[nm]; fresnel[nm]; emissive[nm])
+  materials = (kind[nm]; albedo[nm, 3] (a conductor's specular_reflectance); emission[nm, 3];
+               ior[nm]; fresnel[nm]; emissive[nm]; roughness[nm]; conductor eta[nm, 3], k[nm, 3];
+               and for textures (kernels/textures.py): the texture of each material's albedo
+               [nm] (-1: none), texture params, texels, plane uv frames[np, 9], triangle uvs[nt, 6])
 Object ids: sphere i is i, triangle k is ns + k, plane j is ns + nt + j.
 """
 import math
@@ -26,6 +29,9 @@ import numpy as np
 from .. import constants as C
 from . import codes
 from .bsdf import INV_PI, diffuse_pdf, fresnel_exact, fresnel_schlick, reflect, refract, sample_diffuse
+from .bsdfs.conductor import fresnel_rgb
+from .bsdfs.glossy import glossy_eval, glossy_sample
+from .textures import plane_uv, sphere_uv, texture_value, triangle_uv
 from .camera import camera_direction
 from .environment import (ENV_CELL_PDF, ENV_COL_CDF, ENV_FRAME, ENV_ROW_CDF, ENV_ROW_COS,
                           ENV_TEXELS, env_pdf, env_radiance, env_sample)
@@ -53,7 +59,12 @@ HAS_TRIANGLE_LIGHTS = True
 HAS_THIN_LENS = True
 HAS_ENVIRONMENT = True
 HAS_EMBREE = True
+HAS_CONDUCTOR = True
+HAS_ROUGH_GLASS = True
+HAS_CHECKERBOARD = True
+HAS_IMAGES = True
 # --- end features ---
+HAS_TEXTURES = HAS_CHECKERBOARD or HAS_IMAGES
 
 INF = math.inf
 #: Columns of a path log row: depth, object id, t, hit point (3), material kind, throughput
@@ -237,8 +248,14 @@ def light_pdf(geometry, p, light_index, dist, cos_light):
 
 
 @kernel
-def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
-    """One light sample for next-event estimation at the diffuse point o (facing normal n):
+def light_sample(geometry, emissions, o, n, albedo, dmode, u_choice, u1, u2, mk, alpha, eta_c, k_c,
+                 wo, eta_rel):
+    """One light sample for next-event estimation at the point o (facing normal n) of a
+    diffuse or rough surface of kind mk (for a rough one: GGX alpha, a conductor's eta_c and
+    k_c, a dielectric's eta_rel = n(other side) / n(this side); wo back along the arriving ray;
+    albedo: the reflectance that tints it). It takes the emission array alone, not the
+    materials tuple: each array of a tuple a helper receives costs reference counting per call.
+    Returns
     (direction wi, the light's object id, its contribution / throughput if nothing blocks wi,
     MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
     carries nothing and no shadow ray is needed).
@@ -261,10 +278,15 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
                                geometry[ENV_COL_CDF], geometry[ENV_CELL_PDF], u1, u2)
         cos_l = dot(wi, n)
         p_light = geometry[10][k] * p_env
-        p_bsdf = diffuse_pdf(cos_l, dmode)
-        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf) if p_light > 0.0 else 0.0
         sky = env_radiance(frame, geometry[ENV_TEXELS], wi[0], wi[1], wi[2])
-        f = scale(albedo, INV_PI * cos_l * weight)
+        if (HAS_CONDUCTOR or HAS_ROUGH_GLASS) and mk != codes.MAT_DIFFUSE:
+            fc, p_bsdf = glossy_eval(mk, alpha, eta_rel, eta_c, k_c, albedo, n, wo, wi)
+            weight = p_light / (p_light * p_light + p_bsdf * p_bsdf) if p_light > 0.0 else 0.0
+            f = scale(fc, weight)
+        else:
+            p_bsdf = diffuse_pdf(cos_l, dmode)
+            weight = p_light / (p_light * p_light + p_bsdf * p_bsdf) if p_light > 0.0 else 0.0
+            f = scale(albedo, INV_PI * cos_l * weight)
         return wi, -1, (f[0] * sky[0], f[1] * sky[1], f[2] * sky[2]), cos_l > 0.0 and p_light > 0.0
     s = lights[k]
     if HAS_TRIANGLE_LIGHTS and s >= ns:
@@ -284,15 +306,23 @@ def light_sample(geometry, materials, o, n, albedo, dmode, u_choice, u1, u2):
         wi = sample_cone(axis, omc, u1, u2)
         cos_l = dot(wi, n)
         ok = omc > 0.0 and cos_l > 0.0
-        if HAS_TRIANGLE_LIGHTS:
+        if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
+            # Chosen by power among the lights (the sky among them): as light_pdf says.
             p_light = cone_pdf(omc) * geometry[10][k]
         else:
             p_light = cone_pdf(omc) / nl
         m_light = sphere_material[s]
-    p_bsdf = diffuse_pdf(cos_l, dmode)
-    weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
-    emission = materials[2][m_light]
-    f = scale(albedo, INV_PI * cos_l * weight)
+    if (HAS_CONDUCTOR or HAS_ROUGH_GLASS) and mk != codes.MAT_DIFFUSE:
+        # Lights on the side the ray arrived from only: a BSDF sample through a dielectric
+        # carries its full weight (trace_tile sets no bsdf_pdf for it).
+        fc, p_bsdf = glossy_eval(mk, alpha, eta_rel, eta_c, k_c, albedo, n, wo, wi)
+        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)
+        f = scale(fc, weight)
+    else:
+        p_bsdf = diffuse_pdf(cos_l, dmode)
+        weight = p_light / (p_light * p_light + p_bsdf * p_bsdf)  # power-heuristic weight / p_light
+        f = scale(albedo, INV_PI * cos_l * weight)
+    emission = emissions[m_light]
     return wi, s, (f[0] * emission[0], f[1] * emission[1], f[2] * emission[2]), ok
 
 
@@ -316,7 +346,9 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
     spheres, sphere_material, sphere_light, planes, plane_material = geometry[:5]
     tris, tri_material, tri_light = geometry[6], geometry[7], geometry[8]
     nt = tris.shape[0]
-    kind, albedos, emissions, iors, fresnels, emissive = materials
+    kind, albedos, emissions, iors, fresnels, emissive = materials[:6]
+    roughs, cond_etas, cond_ks = materials[6], materials[7], materials[8]
+    mat_tex, tex_params, texels, plane_frames, tri_uvs = materials[9:14]
     width = iparams[codes.I_WIDTH]
     height = iparams[codes.I_HEIGHT]
     sampler = iparams[codes.I_SAMPLER]
@@ -432,16 +464,30 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     entering = dot(d, n) < 0.0
                     nf = n if entering else scale(n, -1.0)
                     mk = kind[m]
-                    if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+                    # The reflectance that tints the surface: its albedo, or its texture at p.
+                    if HAS_TEXTURES and mat_tex[m] >= 0:
+                        if HAS_SPHERES and hit < ns:
+                            tu, tv = sphere_uv(spheres[hit, 0], spheres[hit, 1], spheres[hit, 2],
+                                               spheres[hit, 3], p)
+                        elif HAS_TRIANGLES and hit < ns + nt:
+                            tu, tv = triangle_uv(tris, tri_uvs, hit - ns, p)
+                        else:
+                            tu, tv = plane_uv(plane_frames, hit - ns - nt, p)
+                        refl = texture_value(tex_params, texels, mat_tex[m], tu, tv,
+                                             HAS_CHECKERBOARD, HAS_IMAGES)
+                    else:
                         a = albedos[m]
-                        albedo = (a[0], a[1], a[2])
+                        refl = (a[0], a[1], a[2])
+                    if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
+                        albedo = refl
                         o = spawn(p, nf, t, nf)
                         if HAS_NEE and max_component(albedo) > 0.0:
                             wi, light, direct, lit = light_sample(
-                                geometry, materials, o, nf, albedo, dmode,
+                                geometry, emissions, o, nf, albedo, dmode,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V))
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
+                                mk, 0.0, refl, refl, d, 1.0)
                             if lit:
                                 rays += 1
                                 if light_visible(geometry, o, wi, hit, not entering, light):
@@ -452,11 +498,47 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         throughput = mul(throughput, scale(albedo, wfactor))
                         bsdf_pdf = pdf if HAS_NEE else 0.0
                     elif HAS_MIRROR and mk == codes.MAT_MIRROR:
-                        a = albedos[m]
                         d = reflect(d, nf)
-                        throughput = mul(throughput, (a[0], a[1], a[2]))
+                        throughput = mul(throughput, refl)
                         o = spawn(p, n, t, d)
                         bsdf_pdf = 0.0
+                    elif (HAS_CONDUCTOR and mk == codes.MAT_CONDUCTOR) or (
+                            HAS_ROUGH_GLASS and mk == codes.MAT_ROUGH_GLASS):
+                        ce, ck = cond_etas[m], cond_ks[m]
+                        spec = refl
+                        eta_c, k_c = (ce[0], ce[1], ce[2]), (ck[0], ck[1], ck[2])
+                        alpha = roughs[m]
+                        eta_rel = iors[m] if entering else 1.0 / iors[m]  # n(other) / n(this)
+                        wo = scale(d, -1.0)
+                        if alpha == 0.0:
+                            # A smooth conductor: a mirror tinted by the exact Fresnel term.
+                            d = reflect(d, nf)
+                            throughput = mul(throughput, mul(spec, fresnel_rgb(dot(wo, nf), eta_c, k_c)))
+                            o = spawn(p, n, t, d)
+                            bsdf_pdf = 0.0
+                        else:
+                            o = spawn(p, nf, t, nf)
+                            if HAS_NEE:
+                                wi, light, direct, lit = light_sample(
+                                    geometry, emissions, o, nf, spec, dmode,
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
+                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
+                                    mk, alpha, eta_c, k_c, wo, eta_rel)
+                                if lit:
+                                    rays += 1
+                                    if light_visible(geometry, o, wi, hit, not entering, light):
+                                        radiance = add(radiance, mul(throughput, direct))
+                            d, weight, pdf, refracted = glossy_sample(
+                                mk, alpha, eta_rel, eta_c, k_c, spec, nf, wo,
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_V),
+                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_CHOICE))
+                            throughput = mul(throughput, weight)
+                            bsdf_pdf = pdf if HAS_NEE and not refracted else 0.0
+                            if refracted:
+                                eta_scale *= eta_rel * eta_rel  # as smooth glass's 1 / eta^2
+                                o = spawn(p, n, t, d)
                     elif HAS_GLASS:
                         ior = iors[m]
                         eta = 1.0 / ior if entering else ior  # n_incident / n_transmitted
