@@ -39,6 +39,19 @@ SHIPPED_FILE = Path(__file__).resolve().parents[2] / "docs" / "scene.schema.json
 
 #: Descriptions for fields the tracer does not comment, keyed "Model.field".
 FIELD_NOTES = {
+    "Checkerboard.texture": "texture kind",
+    "Checkerboard.color0": "colour where the two masks agree (Mitsuba 3.9.1), each in [0, 1]",
+    "Checkerboard.color1": "colour elsewhere, each in [0, 1]",
+    "Conductor.type": "material kind",
+    "Conductor.eta": "real part of the complex index of refraction, per channel (or a preset)",
+    "Conductor.k": "imaginary part (extinction) of the complex index of refraction, per channel",
+    "Conductor.specular_reflectance": "reflectance multiplying the Fresnel term: a colour in [0, 1] or a texture",
+    "ImageTexture.texture": "texture kind",
+    "ImageTexture.file": "image file, relative to the scene's folder (the mesh files' rules)",
+    "ImageTexture.scale": "(u', v') = scale * (u, v): one factor or [su, sv]",
+    "ImageTexture.filter": "bilinear or nearest texel lookup",
+    "ImageTexture.wrap": "what happens outside [0, 1]: repeat, clamp or mirror",
+    "ImageTexture.raw": "true: 8- and 16-bit texels are used as they are, not sRGB-decoded",
     "Scene.name": "shown in job lists and image titles",
     "Scene.description": "free text, ignored by the renderer",
     "Scene.camera": "the pinhole camera",
@@ -115,7 +128,14 @@ def _source_notes() -> dict[str, str]:
 
 
 def _bound_numbers(node: dict, lo: float | None, hi: float | None) -> None:
-    """Put a range on a number, and on the items of a [x, y, z] array, wherever node allows."""
+    """Put a range on a number, and on the items of a [x, y, z] array, wherever node allows
+    (a reflectance is a colour or a texture: the colour's branch of its oneOf)."""
+    for outer in node.get("oneOf", [node]):
+        if "anyOf" in outer or outer.get("type") in ("number", "array"):
+            _bound_branches(outer, lo, hi)
+
+
+def _bound_branches(node: dict, lo: float | None, hi: float | None) -> None:
     for branch in node.get("anyOf", [node]):
         targets = branch.get("prefixItems", []) if branch.get("type") == "array" else [branch]
         for t in targets:
@@ -152,7 +172,7 @@ def _scene_json_schema(max_spp: int, max_pixels: int, max_objects: int, ref_pref
             text = notes.get(f"{name}.{fld}")
             if text and "description" not in prop:
                 prop["description"] = text
-            if fld == "albedo":
+            if fld in ("albedo", "specular_reflectance", "color0", "color1"):
                 _bound_numbers(prop, 0.0, 1.0)
             elif fld == "emission":
                 _bound_numbers(prop, 0.0, C.MAX_EMISSION)
