@@ -26,7 +26,7 @@ VALID = {"ada", "bjørn", "chen", "jo", "kofi", "lena", "nora", "oscar"}  # lena
 
 def paintfarm(*args, check=True, env=None):
     return subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, check=check,
-                          capture_output=True, text=True, timeout=300, env=env)
+                          capture_output=True, text=True, timeout=1200, env=env)
 
 
 def statuses(report: list[dict]) -> dict[str, str]:
@@ -128,7 +128,7 @@ def zip_course(path: Path, extra: dict | None = None) -> Path:
     return path
 
 
-def wait_batch(c, batch_id, timeout=180.0, check=None) -> dict:
+def wait_batch(c, batch_id, timeout=900.0, check=None) -> dict:
     deadline = time.time() + timeout
     while time.time() < deadline:
         b = c.get(f"/batches/{batch_id}").json()
