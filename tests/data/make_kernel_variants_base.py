@@ -11,7 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, sys.argv[1])
+if __name__ == "__main__":  # the tree to render with (imported by the test, it is the test's own)
+    sys.path.insert(0, sys.argv[1])
 
 import numpy as np  # noqa: E402
 
