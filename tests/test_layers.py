@@ -65,3 +65,13 @@ def test_service_code_lives_in_its_packages():
     for package in SERVICE_FORBIDDEN:
         doc = ast.get_docstring(ast.parse((ROOT / "service" / package / "__init__.py").read_text()))
         assert doc and "May import" in doc, f"service/{package} says what it may import"
+
+
+def test_every_package_is_installed():
+    """pyproject's package list names every folder with an __init__.py (a package left out is
+    missing from a non-editable install, such as the Gradescope autograder's)."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("tracer", "workers", "service")
+             for p in (ROOT / top).rglob("__init__.py")}
+    assert listed == found
