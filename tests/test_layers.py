@@ -1,5 +1,7 @@
 """Imports run one way: service -> workers -> tracer; tracer.kernels is private to tracer."""
 import ast
+
+import pytest
 from pathlib import Path
 
 ROOT = Path(__file__).parent.parent
@@ -70,7 +72,7 @@ def test_service_code_lives_in_its_packages():
 def test_every_package_is_installed():
     """pyproject's package list names every folder with an __init__.py (a package left out is
     missing from a non-editable install, such as the Gradescope autograder's)."""
-    import tomllib
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("tracer", "workers", "service")
              for p in (ROOT / top).rglob("__init__.py")}
