@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import constants as C
-from .meshes import limit, resolve_inside, rotation
+from .meshes import checked_file, limit, rotation
 
 
 def max_texels() -> int:
@@ -43,22 +43,7 @@ def load_env_file(base_dir: Path, name: str) -> np.ndarray:
     """The texels (H, W, 3) float64, linear, of an environment map inside base_dir: EXR or HDR
     as stored, an 8-bit format sRGB-decoded. ValueError naming the file and the rule."""
     import OpenImageIO as oiio
-    path = resolve_inside(base_dir, name)
-    if path.suffix.lower() not in C.ENV_FILE_SUFFIXES:
-        raise ValueError(f"must be one of {', '.join(C.ENV_FILE_SUFFIXES)} "
-                         f"(got {path.suffix or 'no suffix'!r})")
-    if not path.is_file():
-        raise ValueError(f"{name!r} does not exist (or is not a file)")
-    try:
-        size = path.stat().st_size
-        with open(path, "rb"):
-            pass
-    except OSError as err:
-        raise ValueError(f"cannot read {name!r}: {err.strerror}") from None
-    max_bytes = limit(C.MAX_ENV_FILE_BYTES, C.MAX_ENV_FILE_BYTES_ENV)
-    if size > max_bytes:
-        raise ValueError(f"{name!r} has {size} bytes, more than the limit of {max_bytes} "
-                         f"({C.MAX_ENV_FILE_BYTES_ENV})")
+    path = checked_file(base_dir, name, C.ENV_FILE_SUFFIXES, C.MAX_ENV_FILE_BYTES, C.MAX_ENV_FILE_BYTES_ENV)
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise ValueError(f"cannot read {name!r} as an image: {oiio.geterror()}")

@@ -97,14 +97,13 @@ def load_mesh_file(base_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
-def load_mesh_file_uv(base_dir: Path, name: str):
-    """load_mesh_file and the file's texture coordinates per vertex ((n, 2) float64, or None):
-    OBJ vt with v flipped (v = 1 - vt's v: OBJ counts from the bottom, Mitsuba's and our (0, 0)
-    is an image's top-left), a PLY's u/v (or s/t) as they are (Mitsuba reads them so)."""
-    uvs = None
+def checked_file(base_dir: Path, name: str, suffixes: tuple, max_bytes: int, max_bytes_env: str) -> Path:
+    """The file a scene names (mesh, texture, sky), inside base_dir, with one of suffixes, readable
+    and within its byte limit (max_bytes, or the variable max_bytes_env): ValueError naming the
+    file and the rule otherwise. One set of rules and words for every file a scene brings."""
     path = resolve_inside(base_dir, name)
-    if path.suffix.lower() not in C.MESH_FILE_SUFFIXES:
-        raise ValueError(f"must be one of {', '.join(C.MESH_FILE_SUFFIXES)} (got {path.suffix or 'no suffix'!r})")
+    if path.suffix.lower() not in suffixes:
+        raise ValueError(f"must be one of {', '.join(suffixes)} (got {path.suffix or 'no suffix'!r})")
     if not path.is_file():
         raise ValueError(f"{name!r} does not exist (or is not a file)")
     try:
@@ -113,10 +112,20 @@ def load_mesh_file_uv(base_dir: Path, name: str):
             pass
     except OSError as err:
         raise ValueError(f"cannot read {name!r}: {err.strerror}") from None
-    max_bytes = limit(C.MAX_MESH_FILE_BYTES, C.MAX_MESH_FILE_BYTES_ENV)
-    if size > max_bytes:
-        raise ValueError(f"{name!r} has {size} bytes, more than the limit of {max_bytes} "
-                         f"({C.MAX_MESH_FILE_BYTES_ENV})")
+    limit_bytes = limit(max_bytes, max_bytes_env)
+    if size > limit_bytes:
+        raise ValueError(f"{name!r} has {size} bytes, more than the limit of {limit_bytes} "
+                         f"({max_bytes_env})")
+    return path
+
+
+def load_mesh_file_uv(base_dir: Path, name: str):
+    """load_mesh_file and the file's texture coordinates per vertex ((n, 2) float64, or None):
+    OBJ vt with v flipped (v = 1 - vt's v: OBJ counts from the bottom, Mitsuba's and our (0, 0)
+    is an image's top-left), a PLY's u/v (or s/t) as they are (Mitsuba reads them so)."""
+    uvs = None
+    path = checked_file(base_dir, name, C.MESH_FILE_SUFFIXES, C.MAX_MESH_FILE_BYTES,
+                        C.MAX_MESH_FILE_BYTES_ENV)
     import trimesh  # heavy: only scenes with mesh files pay for the import
     try:
         mesh = trimesh.load(str(path), force="mesh", process=False)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import constants as C
-from .meshes import limit, resolve_inside
+from .meshes import checked_file, limit
 
 #: Bytes per texel in the compiled scene (float32 RGB).
 TEXEL_BYTES = 12
@@ -31,22 +31,7 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
 
 def load_image(base_dir: Path, name: str, raw: bool) -> np.ndarray:
     """(height, width, 3) float32 linear RGB of an image file inside base_dir, or ValueError."""
-    path = resolve_inside(base_dir, name)
-    if path.suffix.lower() not in C.IMAGE_FILE_SUFFIXES:
-        raise ValueError(f"must be one of {', '.join(C.IMAGE_FILE_SUFFIXES)} "
-                         f"(got {path.suffix or 'no suffix'!r})")
-    if not path.is_file():
-        raise ValueError(f"{name!r} does not exist (or is not a file)")
-    try:
-        size = path.stat().st_size
-        with open(path, "rb"):
-            pass
-    except OSError as err:
-        raise ValueError(f"cannot read {name!r}: {err.strerror}") from None
-    max_bytes = limit(C.MAX_IMAGE_FILE_BYTES, C.MAX_IMAGE_FILE_BYTES_ENV)
-    if size > max_bytes:
-        raise ValueError(f"{name!r} has {size} bytes, more than the limit of {max_bytes} "
-                         f"({C.MAX_IMAGE_FILE_BYTES_ENV})")
+    path = checked_file(base_dir, name, C.IMAGE_FILE_SUFFIXES, C.MAX_IMAGE_FILE_BYTES, C.MAX_IMAGE_FILE_BYTES_ENV)
     import OpenImageIO as oiio
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
