@@ -23,8 +23,8 @@ def cache_root() -> Path:
 @lru_cache(maxsize=1)
 def source_digest() -> str:
     h = hashlib.sha256()
-    for path in sorted([*(_PACKAGE / "kernels").glob("*.py"), _PACKAGE / "constants.py"]):
-        h.update(path.name.encode())
+    for path in sorted([*(_PACKAGE / "kernels").rglob("*.py"), _PACKAGE / "constants.py"]):
+        h.update(path.relative_to(_PACKAGE).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 

@@ -31,6 +31,9 @@ import numba
 from numba import njit
 
 from ..cache import cache_dir
+from . import inlining
+
+inlining.install()  # before any kernel compiles: the same code, far less time copying IR
 
 # Every kernel's cache lives in the folder of this exact kernel source version (tracer.cache).
 numba.config.CACHE_DIR = str(cache_dir())
