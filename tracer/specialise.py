@@ -18,6 +18,7 @@ import re
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 from .cache import cache_dir
@@ -103,9 +104,28 @@ def first_run(features: Features):
             fcntl.flock(lock, fcntl.LOCK_EX)
         except ImportError:  # no fcntl (Windows): every process compiles, as before
             pass
+        compiling = not kernel_ready(features)  # else another process compiled it meanwhile
+        started = time.perf_counter()
         yield  # released when the file closes
+        if compiling:
+            _log_compile(features, time.perf_counter() - started)
     _warm.add(features)
     mark_ready(features)
+
+
+#: One line per compiled variant (tag, seconds, what asked for it): where a cold start or a test
+#: run spends its compile time (`sort -t$'\t' -k2 -n compile_log.tsv`).
+COMPILE_LOG = "compile_log.tsv"
+
+
+def _log_compile(features: Features, seconds: float) -> None:
+    asked_by = os.environ.get("PYTEST_CURRENT_TEST") or " ".join(sys.argv[:2])
+    line = f"{features.tag()}\t{seconds:.1f}\t{asked_by}\n"
+    try:
+        with open(cache_dir() / COMPILE_LOG, "a") as log:
+            log.write(line)
+    except OSError:  # a log only: a read-only cache folder must not fail a render
+        pass
 
 
 def _import_variant(features: Features):
