@@ -108,3 +108,29 @@ def regrade_folder(out_dir: str | Path, assignment: Assignment,
                         options=options, max_score=assignment.max_score)
     write_moved(out_dir / "moved.csv", moved)
     return moved
+
+
+def regrade_batch(batch, assignment: Assignment, outputs) -> list[Moved]:
+    """A finished batch (service.course.batch_records.Batch) scored again under another
+    assignment, its changed files and report written through outputs (BatchOutputs)."""
+    from service.jobs.manager import JobConflict
+    with batch.lock:
+        rec = batch.record
+        if rec.status not in ("done", "canceled"):
+            raise JobConflict(f"batch {rec.id} is still {rec.status}: regrade it once done")
+        new_rows, moved, _ = rescore(rec.rows, assignment)
+        for old, row in zip(rec.rows, new_rows):
+            if row != old and row.student in rec.written:
+                folder = report.student_dirname(row.student)
+                write_student_files(Path(rec.out_dir) / folder, row, assignment)
+                # The files changed on purpose: keep their new checksums (else the next start
+                # would take them for damaged ones).
+                outputs.keep_checksums(batch, [
+                    Path(rec.out_dir) / name for name in rec.files
+                    if name.startswith(folder + "/") and (Path(rec.out_dir) / name).is_file()])
+        rec.rows = new_rows
+        rec.options = rec.options.model_copy(update={"assignment": assignment})
+        outputs.changed(batch)
+        outputs.write_report(batch)
+        write_moved(Path(rec.out_dir) / "moved.csv", moved)
+    return moved

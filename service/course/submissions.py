@@ -20,6 +20,7 @@ Hostile input, and what stops it:
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
@@ -233,6 +234,30 @@ def _wrapper(staging: Path) -> Path:
         if any(e.is_dir() for e in inner) or len(jsons) > 1:
             return entries[0]
     return staging
+
+
+def write_json_submissions(scenes: list[tuple[str, dict]], input_dir: Path,
+                           settings: Settings) -> list[Submission]:
+    """(student, scene) pairs (POST /batches with JSON) become files like a zip's, so both take
+    one path from here on."""
+    subs, seen = [], set()
+    for student, scene in scenes:
+        if student in seen:
+            subs.append(Submission(student, errors=[f"student: {student!r} submitted twice"]))
+            continue
+        seen.add(student)
+        folder = input_dir / student_dirname(student)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / "scene.json"
+        path.write_text(json.dumps(scene), encoding="utf-8")
+        subs.append(Submission(student, folder=folder, scene_file=path))
+    if not subs:
+        raise BatchInputError(["submissions: must hold at least one submission"])
+    if len(subs) > settings.batch_max_submissions:
+        raise BatchInputError([f"submissions: {len(subs)} exceed the limit of "
+                               f"{settings.batch_max_submissions} (setting "
+                               f"PAINTFARM_BATCH_MAX_SUBMISSIONS)"])
+    return subs
 
 
 def read_submissions(source: Path, dest: Path, settings: Settings) -> list[Submission]:
