@@ -59,6 +59,10 @@ class Settings(BaseModel):
     pass_max_spp: int = 64
     #: Tile edge when a job does not choose one.
     default_tile_size: int = 64
+    #: Rays one tile task may trace (about a core-second): a heavy scene's passes are cut into
+    #: smaller tiles and passes to fit, from a fixed probe of its rays per sample (workers.split).
+    #: 4 million: about a core-second of the room's rays (docs/performance.md, "Time budgets").
+    task_max_rays: int = Field(4_000_000, ge=1)
     #: At start-up, compile (or load) the kernels of the built-in scenes in the background: most
     #: course scenes use the same features as the room, so their first preview comes fast.
     prewarm: bool = True

@@ -85,10 +85,17 @@ class TileResult:
     #: (x, y, sample index) of the first invalid samples, for replay.
     invalid_samples: list[tuple[int, int, int]] = field(default_factory=list)
     seconds: float = 0.0
+    #: CPU time the rendering thread spent on the task (time.thread_time): what the task cost a
+    #: core, unlike seconds (wall time), which grows when other processes share the core.
+    cpu_seconds: float = 0.0
     #: (h, w) samples taken per pixel after this task, and rays per sample of each pixel's
     #: block in it (adaptive tasks give the blocks of a tile different sample ranges).
     taken: np.ndarray | None = None
     ray_cost: np.ndarray | None = None
+
+
+#: Feature sets whose kernel this process has called once (render_tile's warm call).
+_kernel_ran: set = set()
 
 
 def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_start: int,
@@ -121,7 +128,17 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
     geometry = attach(scene)  # this process's Embree scene, built once per scene key
     rays = invalid = 0
     kept: list[tuple[int, int, int]] = []
-    t0 = time.perf_counter()
+    if scene.features not in _kernel_ran:
+        # A process's first call of a kernel loads it from the disk cache (or compiles it):
+        # run that call on one scratch sample, outside the task's timings, so the task's
+        # cpu_seconds is the render's alone (a budget of core-seconds counts it).
+        scratch = TileState.empty(1, 1)
+        with first_run(scene.features):
+            kernel(scene.fparams, scene.iparams, geometry, scene.materials, x0, y0, 1, 1, 0, 1,
+                   scratch.sum_a, scratch.sum_b, scratch.sum_sq, scratch.count,
+                   np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64))
+        _kernel_ran.add(scene.features)
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     for r, s, n in parts:
         ys, xs = slice(r.y0 - y0, r.y0 - y0 + r.h), slice(r.x0 - x0, r.x0 - x0 + r.w)
         # The kernel takes contiguous arrays of the rectangle it renders: a block's are copies.
@@ -142,9 +159,9 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         taken[ys, xs] = s + n
         if n:
             ray_cost[ys, xs] = part_rays / (n * r.w * r.h)
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.thread_time() - cpu0
     return TileResult(rect, sample_start, sample_count, state, rays, invalid, kept, seconds,
-                      taken, ray_cost)
+                      cpu_seconds, taken, ray_cost)
 
 
 def warm_up(scene: CompiledScene) -> float:

@@ -119,8 +119,7 @@ class LocalPool:
     def submit(self, task: TileTask, priority: int = 0, fairness: int = 0, share: str = "") -> Future:
         """Queue a task; share names its owner for the fair share (one owner by default)."""
         future: Future = Future()
-        r = task.rect
-        tag = self._share.tag(share, r.w * r.h * task.sample_count)
+        tag = self._share.tag(share, task.work)
         with self._lock:
             if self._closed:
                 raise RuntimeError("pool is shut down")

@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
+from dataclasses import replace
 from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Callable, Iterable
 
@@ -37,7 +38,8 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                on_result: Callable[[TileResult], None] | None = None, job_id: str = "",
                share: str = "", adaptive: bool = False,
                independent_samples: bool = False,
-               block_size: int = C.ADAPTIVE_BLOCK_SIZE) -> bool:
+               block_size: int = C.ADAPTIVE_BLOCK_SIZE,
+               rays_per_sample: float | None = None) -> bool:
     """Render passes continuing film (each tile from its own film.taken samples).
 
     next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
@@ -47,7 +49,9 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     share names the render's owner for the backend's fair share across owners.
     adaptive: allocate each pass's samples over the tiles' blocks (tracer.adaptive), estimating the
     variance as Film.variance_of_mean(independent_samples) does, in blocks of block_size pixels
-    square; off, every tile gets the pass's spp.
+    square; off, every tile gets the pass's spp. rays_per_sample (workers.split's probe): each
+    task's work for the fair share is its estimated rays, so a heavy render's tasks weigh what
+    they cost.
     Returns True if cancel ended the render.
     """
     fairness = fairness or itertools.count().__next__
@@ -84,13 +88,17 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     def submit(j: int, i: int, state) -> None:
         part = slice(first_unit[i], first_unit[i + 1])
         ranges = tuple(zip(starts[j][part], counts[j][part]))
+        r = tiles[i]
         if len(set(ranges)) == 1:  # one range for the whole tile: one kernel call
-            task = TileTask(scene, tiles[i], *ranges[0], state, job_id)
+            n_mean = ranges[0][1]
+            task = TileTask(scene, r, *ranges[0], state, job_id)
         else:
-            mean = -(-sum(n for _, n in ranges) // len(ranges))
-            task = TileTask(scene, tiles[i], min(s for s, _ in ranges), mean, state, job_id,
+            n_mean = -(-sum(n for _, n in ranges) // len(ranges))
+            task = TileTask(scene, r, min(s for s, _ in ranges), n_mean, state, job_id,
                             tuple((u.x0, u.y0, u.w, u.h, s, n)
                                   for u, (s, n) in zip(units[part], ranges)))
+        if rays_per_sample is not None:
+            task = replace(task, cost=r.w * r.h * n_mean * rays_per_sample)
         futures[backend.submit(task, priority=priority, fairness=fairness(), share=share)] = (j, i)
 
     if not open_pass():

@@ -63,6 +63,14 @@ class TileTask:
     #: Adaptive passes: (x0, y0, w, h, start, count) of each block of rect, which replace
     #: sample_start and sample_count (then the mean count, for the fair share's work).
     blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None
+    #: The fair share's measure of the task's work: estimated rays (pixels x samples x the
+    #: scene's probed rays per sample, workers.split); None counts pixels x samples.
+    cost: float | None = None
+
+    @property
+    def work(self) -> float:
+        r = self.rect
+        return self.cost if self.cost is not None else r.w * r.h * self.sample_count
 
     def by_reference(self) -> "TileTask":
         """This task with its scene replaced by a SceneRef: a few hundred bytes to send."""

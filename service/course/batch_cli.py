@@ -322,7 +322,8 @@ def add_parser(sub, scene_size_type) -> None:
     b.add_argument("submissions", help="a folder or .zip: <student>.json files or <student>/ folders")
     b.add_argument("-o", "--output", required=True, help="output folder (replaced)")
     b.add_argument("--spp", type=int, help="cap on each scene's samples per pixel")
-    b.add_argument("--time-limit-s", type=float, dest="time_limit_s", help="render time limit per submission")
+    b.add_argument("--time-limit-s", type=float, dest="time_limit_s",
+                   help="budget per submission in core-seconds (its own tiles' CPU time)")
     b.add_argument("--size", type=scene_size_type, help="WxH cap: larger images render at the largest size that fits")
     b.add_argument("--target-error", type=float, dest="target_error")
     b.add_argument("--seed", type=int, help="batch seed (default 0); each submission's derives from it")

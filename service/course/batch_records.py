@@ -29,7 +29,9 @@ class BatchOptions(BaseModel):
 
     name: str | None = Field(None, max_length=200)
     spp: int | None = Field(None, ge=1, description="cap on each scene's samples per pixel")
-    time_limit_s: float | None = Field(None, gt=0, description="render time limit per submission")
+    time_limit_s: float | None = Field(None, gt=0, description="budget per submission in "
+                                       "core-seconds: the CPU time of its own tiles, whatever "
+                                       "else runs")
     size: str | None = Field(None, pattern=r"^[1-9][0-9]{0,5}x[1-9][0-9]{0,5}$",
                              description="WxH: a larger image renders at the largest size that "
                                          "fits, aspect kept")
@@ -138,6 +140,12 @@ def submission_seed(batch_seed: int, student: str) -> int:
     digest = hashlib.sha256(f"paintfarm-batch\0{batch_seed}\0{student}".encode("utf-8",
                                                                            "surrogatepass")).digest()
     return int.from_bytes(digest[:8], "little") >> 1
+
+
+def submission_share(owner: str | None, batch_id: str, student: str) -> str:
+    """The fair-share group of one submission's tasks (workers.fairshare): its own, so the pool
+    goes round the submissions by work done, whoever submitted what."""
+    return f"{owner or ''}\0batch {batch_id}\0{student}"
 
 
 def job_id(batch_id: str, student: str, rerun: int) -> str:

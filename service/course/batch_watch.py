@@ -150,5 +150,7 @@ class BatchWatcher:
             "status": status if status in report.STATUSES else row.status, "stop_reason": stop,
             "errors": [v.error] if v.error else [], "warnings": v.warnings,
             "spp": v.progress.spp_done, "seconds": v.elapsed_s, "samples_per_s": v.samples_per_s,
+            "core_seconds": v.core_seconds, "budget_core_s": v.core_seconds_limit,
+            "at_budget": None if v.core_seconds_limit is None else stop == "core_budget",
             "invalid_samples": v.invalid_samples, "relmse_estimate": last})
 

@@ -30,7 +30,8 @@ from service.course.batch_prepare import (STUDENT_IMAGE_NAMES, Prepared, capped_
                                           student_image)
 from service.course.batch_records import (DEFAULT_BATCH_PRIORITY, Batch, BatchNotFound,
                                           BatchOptions, BatchRecord, BatchStatus, Reference,
-                                          job_id as job_id_of, submission_seed)
+                                          job_id as job_id_of, submission_seed,
+                                          submission_share)
 from service.course.batch_reference import References
 from service.course.batch_watch import WATCH_INTERVAL_S, BatchWatcher
 from service.course.report import SubmissionRow
@@ -42,7 +43,7 @@ from service.jobs.views import job_view
 
 __all__ = ["BatchManager", "BatchOptions", "BatchRecord", "BatchStatus", "Batch", "BatchNotFound",
            "BatchInputError", "Reference", "Prepared", "prepare", "student_image",
-           "submission_seed", "thumbnail", "capped_size", "options_view", "WATCH_INTERVAL_S",
+           "submission_seed", "submission_share", "thumbnail", "capped_size", "options_view", "WATCH_INTERVAL_S",
            "THUMBNAIL_PX", "STUDENT_IMAGE_NAMES", "DEFAULT_BATCH_PRIORITY"]
 
 
@@ -115,9 +116,14 @@ class BatchManager:
 
     def _submit_job(self, batch: Batch, student: str, prep: Prepared, job_id: str) -> None:
         o = batch.record.options
+        # The time limit is each submission's budget of its own core-seconds (the CPU time of
+        # its tiles), not wall time: what classmates submitted does not change it. Each
+        # submission is a fair-share group of its own, so a heavy one cannot starve the rest.
         self.jobs.create(prep.scene, f"{batch.record.name}: {student}", o.priority, o.tile_size,
-                         o.time_limit_s, o.target_error, prep.warnings, owner=batch.record.owner,
-                         job_id=job_id, scene_dir=str(self.scene_dir(batch, student)))
+                         None, o.target_error, prep.warnings, owner=batch.record.owner,
+                         job_id=job_id, scene_dir=str(self.scene_dir(batch, student)),
+                         core_seconds_limit=o.time_limit_s,
+                         share=submission_share(batch.record.owner, batch.id, student))
 
     def scene_dir(self, batch: Batch, student: str) -> Path:
         return Path(batch.record.input_dir) / report.student_dirname(student)

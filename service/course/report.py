@@ -34,7 +34,7 @@ class SubmissionRow(BaseModel):
     """One submission's line of the report (the batch contract)."""
     student: str
     status: Literal["queued", "running", "done", "invalid", "failed", "canceled"]
-    stop_reason: str | None = None          # spp | target_error | time_limit | canceled | failed
+    stop_reason: str | None = None          # spp | target_error | time_limit | core_budget | canceled | failed
     errors: list[str] = []                  # "field: rule", exactly as /jobs reports them
     warnings: list[str] = []
     notes: list[str] = []                   # e.g. "size capped from 1024x768 to 256x192 ..."
@@ -43,6 +43,9 @@ class SubmissionRow(BaseModel):
     height: int | None = None
     spp: int | None = None                  # samples per pixel done
     seconds: float | None = None            # render time of its job
+    core_seconds: float | None = None       # CPU time of its own tiles, summed over cores
+    budget_core_s: float | None = None      # its budget of core-seconds (the batch's time limit)
+    at_budget: bool | None = None           # stopped because its core-seconds reached the budget
     samples_per_s: float | None = None
     invalid_samples: int | None = None
     relmse_estimate: float | None = None    # the film's own estimate
@@ -58,7 +61,7 @@ class SubmissionRow(BaseModel):
     bias_summary: str | None = None
     integrity: list[str] = []               # integrity.find's hints: copies, near copies (never a verdict)
 
-    @field_validator("seconds", "samples_per_s", "relmse_estimate", "relmse_ref", "flip", "psnr",
+    @field_validator("seconds", "core_seconds", "samples_per_s", "relmse_estimate", "relmse_ref", "flip", "psnr",
                      "score")
     @classmethod
     def _finite_or_none(cls, value: float | None) -> float | None:
@@ -71,7 +74,7 @@ class SubmissionRow(BaseModel):
 CSV_COLUMNS = ("student", "status", "stop_reason", "errors", "warnings", "width", "height", "spp",
                "seconds", "samples_per_s", "invalid_samples", "relmse_estimate",
                "relmse_ref", "flip", "psnr", "score", "notes", "job_id", "max_score", "tests",
-               "integrity")
+               "integrity", "core_seconds", "budget_core_s", "at_budget")
 #: Lists in a CSV cell are joined with this.
 CSV_LIST_SEPARATOR = " | "
 _TEXT_COLUMNS = {"student", "status", "stop_reason", "errors", "warnings", "notes", "job_id", "tests",
@@ -136,8 +139,11 @@ def summary(row: SubmissionRow) -> str:
     elif row.status == "done":
         size = f"{row.width}x{row.height}" if row.width and row.height else "?"
         stop = {"target_error": " (stopped at the target error)",
-                "time_limit": " (stopped at the time limit)"}.get(row.stop_reason or "", "")
-        text = f"Rendered {size} at {row.spp} spp in {_fmt(row.seconds)} s{stop}."
+                "time_limit": " (stopped at the time limit)",
+                "core_budget": f" (stopped at its budget of {_fmt(row.budget_core_s)} "
+                               "core-seconds)"}.get(row.stop_reason or "", "")
+        cost = f", {_fmt(row.core_seconds)} core-seconds" if row.core_seconds is not None else ""
+        text = f"Rendered {size} at {row.spp} spp in {_fmt(row.seconds)} s{cost}{stop}."
     elif row.status == "failed":
         text = "The render failed."
     elif row.status == "canceled":

@@ -88,6 +88,7 @@ CONTENT_SECURITY_POLICY = (f"default-src 'none'; img-src data:; style-src {_csp_
 # (header, row field or None for a computed cell, numeric)
 _COLUMNS = (("image", None, False), ("student", "student", False), ("status", "status", False),
             ("size", None, True), ("spp", "spp", True), ("seconds", "seconds", True),
+            ("core-s", "core_seconds", True), ("budget core-s", "budget_core_s", True),
             ("samples/s", "samples_per_s", True), ("invalid samples", "invalid_samples", True),
             ("relMSE est.", "relmse_estimate", True), ("relMSE ref.", "relmse_ref", True),
             ("FLIP", "flip", True), ("PSNR dB", "psnr", True), ("score", "score", True))

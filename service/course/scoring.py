@@ -92,6 +92,9 @@ def _fraction(spec: TestSpec, row: "SubmissionRow") -> tuple[float, str]:
         if row.stop_reason == "time_limit":
             return 0.0, (f"stopped at the time limit after {_fmt(row.seconds)} s with {row.spp} "
                          f"spp: the scene is too slow for the budget")
+        if row.stop_reason == "core_budget":
+            return 0.0, (f"stopped at its budget after {_fmt(row.core_seconds)} core-seconds "
+                         f"with {row.spp} spp: the scene is too slow for the budget")
         return 1.0, f"rendered within the budget ({row.spp} spp in {_fmt(row.seconds)} s)"
     # matches_reference
     value = {"flip": row.flip, "relmse": row.relmse_ref, "psnr": row.psnr}[rule.metric]

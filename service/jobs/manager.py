@@ -155,11 +155,14 @@ class JobManager:
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
                time_limit_s: float | None, target_error: float | None, warnings: list[str], *,
                owner: str | None = None, job_id: str | None = None,
-               scene_dir: str | None = None, adaptive: bool | None = None) -> Job:
+               scene_dir: str | None = None, adaptive: bool | None = None,
+               core_seconds_limit: float | None = None, share: str | None = None) -> Job:
         """Queue a job. job_id: a caller-chosen id (batches derive theirs from the batch and the
         student, so a restart never renders a submission twice); an existing id returns that
         job. scene_dir: the folder the scene's files resolve in, kept so a restart can reload.
-        adaptive: adaptive sampling on or off; None: on with a time limit or a target error."""
+        adaptive: adaptive sampling on or off; None: on with a time limit or a target error.
+        core_seconds_limit: a budget of the job's own core-seconds (batches); share: the
+        fair-share group of its tasks (None: its owner)."""
         if job_id is not None:
             with self._lock:
                 if job_id in self._jobs:
@@ -171,7 +174,8 @@ class JobManager:
             priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
             target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self.pass_schedule(spp)),
-            warnings=warnings, scene_dir=scene_dir,
+            warnings=warnings, scene_dir=scene_dir, core_seconds_limit=core_seconds_limit,
+            share=share,
             scene_files=recovery.scene_checksums(scene_dir) if scene_dir else {})
         job_id = record.id
         job = Job(record, scene)

@@ -38,6 +38,7 @@ class StopReason(_Word):
     spp = "spp"                    # reached the requested samples per pixel
     target_error = "target_error"  # the estimated relMSE fell to the target
     time_limit = "time_limit"      # the render time limit was reached
+    core_budget = "core_budget"    # the job's own core-seconds reached its budget (batches)
     canceled = "canceled"
     failed = "failed"
 
@@ -68,6 +69,9 @@ class JobRecord(BaseModel):
     scene: dict[str, Any]
     tile_size: int
     time_limit_s: float | None = None
+    #: Budget of core-seconds (the CPU time of the job's own tiles): a batch's time budget, the
+    #: same whatever else shares the pool. Stops at the first pass boundary at or past it.
+    core_seconds_limit: float | None = None
     target_error: float | None = None
     #: The request's adaptive option: None means on with a time limit or a target error.
     adaptive: bool | None = None
@@ -78,8 +82,18 @@ class JobRecord(BaseModel):
     passes_done: int = 0
     passes_total: int
     elapsed_s: float = 0.0
-    #: Sum of the tiles' own render times: what the job cost the pool (the daily quota counts it).
+    #: Sum of the landed tiles' CPU times (TileResult.cpu_seconds): what the job cost the pool
+    #: (the daily quota and core_seconds_limit count it).
     core_seconds: float = 0.0
+    #: The fair-share group the job's tasks are queued under (workers.fairshare); None: its
+    #: owner. A batch gives each submission its own, so submissions share the pool evenly.
+    share: str | None = None
+    #: The split of its passes into tasks (workers.split), probed once and kept so a resumed
+    #: job cuts its tasks as before: the tile side, the most spp a pass gives a tile (None: as
+    #: scheduled), and the probe's rays per sample.
+    split_tile_size: int | None = None
+    split_pass_spp: int | None = None
+    rays_per_sample: float | None = None
     samples: int = 0
     rays: int = 0
     invalid_samples: int = 0
@@ -94,7 +108,8 @@ class JobRecord(BaseModel):
         samples where the error is; a plain spp job stays uniform."""
         if self.adaptive is not None:
             return self.adaptive
-        return self.time_limit_s is not None or self.target_error is not None
+        return (self.time_limit_s is not None or self.target_error is not None
+                or self.core_seconds_limit is not None)
 
     #: When the current image landed (the image's Last-Modified).
     image_at: float | None = None

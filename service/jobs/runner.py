@@ -3,7 +3,9 @@
 JobRunner.run is the body of a job's thread (the manager starts it): compile the scene's kernel
 in a compile process, then render passes on the shared pool (pipelined: workers.passes), land
 each whole pass in the film, persist film and record, and stop by the first rule that holds:
-spp reached, target error met, time limit spent. The budget rules and the ETA are plain
+spp reached, target error met, time limit spent, core-second budget spent. Before the first
+pass, the scene is probed once (workers.split) to cut heavy scenes' passes into tasks of about a
+core-second: smaller tiles, fewer samples per pass. The budget rules and the ETA are plain
 functions of the record, so they can be read and tested without a running job.
 """
 from __future__ import annotations
@@ -12,8 +14,9 @@ import math
 import time
 import traceback
 
-from tracer import Film, compile_scene, tile_grid
+from tracer import Film, compile_scene, pass_schedule, tile_grid
 from workers.passes import run_passes
+from workers.split import probe_split
 
 from service.jobs.records import FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
 
@@ -39,6 +42,8 @@ class JobRunner:
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()
+            if rec.split_tile_size is None:
+                self._probe(job, compiled)
             self.manager.notify(job, persist=True)
             self._render_passes(job, compiled)
         except Exception as err:  # a job fails alone; the service goes on
@@ -46,10 +51,31 @@ class JobRunner:
                 detail = str(err) or traceback.format_exc(limit=3)
                 self.manager.finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
 
+    def _probe(self, job, compiled) -> None:
+        """Split the job's passes by the scene's cost (workers.split); kept in the record."""
+        rec = job.record
+        s = self.manager.settings
+        split = probe_split(self.manager.backend, compiled, rec.tile_size, s.pass_max_spp,
+                            s.task_max_rays, priority=rec.priority, fairness=self.manager.next_fairness(),
+                            share=self._share(rec), job_id=job.id)
+        rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
+        rec.rays_per_sample = split.rays_per_sample
+        rec.core_seconds += split.probe_cpu_seconds
+
+    @staticmethod
+    def _share(rec: JobRecord) -> str:
+        return rec.share if rec.share is not None else (rec.owner or "")
+
+    def schedule(self, rec: JobRecord) -> list[int]:
+        """The job's pass sizes: the service's schedule with the split's cap on a pass."""
+        s = self.manager.settings
+        largest = min(s.pass_max_spp, rec.split_pass_spp or s.pass_max_spp)
+        return pass_schedule(rec.spp_target, s.first_pass_spp, s.pass_growth, largest)
+
     def _render_passes(self, job, compiled) -> None:
         """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
         rec = job.record
-        schedule = self.manager.pass_schedule(rec.spp_target)
+        schedule = self.schedule(rec)
         job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
         opened = [rec.passes_done]
 
@@ -64,7 +90,7 @@ class JobRunner:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
             opened[0] += 1
-            return fit_time_limit(rec, min(n, rec.spp_target - done))
+            return fit_core_budget(rec, fit_time_limit(rec, min(n, rec.spp_target - done)))
 
         def land(results, n: int, seconds: float) -> bool:
             self._land_pass(job, results, n, seconds)
@@ -84,12 +110,14 @@ class JobRunner:
                 job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
                 self.manager.notify(job)  # wakes event streams only when a tile came back
 
+        tile_size = rec.split_tile_size or rec.tile_size
         canceled = run_passes(
-            self.manager.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
+            self.manager.backend, compiled, tile_grid(compiled.width, compiled.height, tile_size),
             job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
             priority=rec.priority, fairness=self.manager.next_fairness, job_id=job.id,
-            share=rec.owner or "", adaptive=rec.samples_adaptively,
-            independent_samples=job.scene.render.independent_samples)
+            share=self._share(rec), adaptive=rec.samples_adaptively,
+            independent_samples=job.scene.render.independent_samples,
+            rays_per_sample=rec.rays_per_sample)
         if canceled:
             if not self.manager.stopping:
                 self.manager.finish(job, JobStatus.canceled, StopReason.canceled)
@@ -105,7 +133,7 @@ class JobRunner:
             core_seconds = 0.0
             for r in results:
                 film.store(r)
-                core_seconds += r.seconds
+                core_seconds += r.cpu_seconds
             film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.manager.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
             rec.film_sha256 = film.save(self.manager.store.film_path(job.id))
@@ -122,7 +150,7 @@ class JobRunner:
             rec.convergence.append(ConvergencePoint(
                 elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
                 relmse=rel if finite else None, rmse=rmse if finite else None))
-        remaining = self.manager.pass_schedule(rec.spp_target)[rec.passes_done:]
+        remaining = self.schedule(rec)[rec.passes_done:]
         rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
         self.manager.notify(job, persist=True)
 
@@ -136,8 +164,19 @@ def fit_time_limit(rec: JobRecord, n: int) -> int:
     spp_per_s = rec.spp_done / rec.elapsed_s
     return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
 
+def fit_core_budget(rec: JobRecord, n: int) -> int:
+    """Shrink the next pass so it ends near the core-second budget, from the job's own samples
+    per core-second so far (timing, like fit_time_limit: where a budget stops depends on it)."""
+    limit = rec.core_seconds_limit
+    if not limit or rec.core_seconds <= 0 or rec.spp_done == 0:
+        return n
+    spp_per_core_s = rec.spp_done / rec.core_seconds
+    return max(1, min(n, int((limit - rec.core_seconds) * spp_per_core_s)))
+
+
 def stop_rule(rec: JobRecord) -> StopReason | None:
-    """Why the job stops now (spp reached, target error met, time limit spent), or None."""
+    """Why the job stops now (spp reached, target error met, time limit or core-second budget
+    spent), or None."""
     if rec.spp_done >= rec.spp_target:
         return StopReason.spp
     target = rec.target_error
@@ -146,6 +185,8 @@ def stop_rule(rec: JobRecord) -> StopReason | None:
         return StopReason.target_error
     if rec.time_limit_s and rec.elapsed_s >= rec.time_limit_s:
         return StopReason.time_limit
+    if rec.core_seconds_limit and rec.core_seconds >= rec.core_seconds_limit:
+        return StopReason.core_budget
     return None
 
 
@@ -164,4 +205,8 @@ def eta_seconds(job) -> float | None:
         etas.append(max(0.0, rec.spp_done * (last / rec.target_error - 1.0)) / rate)
     if rec.time_limit_s:
         etas.append(max(0.0, rec.time_limit_s - rec.elapsed_s))
+    if rec.core_seconds_limit and rec.core_seconds > 0:
+        # Core-seconds accrue at the job's own rate so far, per second of its render time.
+        rate_core = rec.core_seconds / rec.elapsed_s
+        etas.append(max(0.0, rec.core_seconds_limit - rec.core_seconds) / rate_core)
     return min(etas)

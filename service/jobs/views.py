@@ -40,6 +40,10 @@ class JobSummary(BaseModel):
     warnings: list[str]
     tile_size: int
     time_limit_s: float | None
+    core_seconds: float = Field(description="CPU time the job's landed tiles took, summed over "
+                                            "cores")
+    core_seconds_limit: float | None = Field(description="budget of core-seconds (batches): the "
+                                             "job stops at the first pass boundary at or past it")
     target_error: float | None
     adaptive: bool = Field(description="whether this job samples adaptively (the request's "
                            "adaptive, or its default)")
@@ -82,6 +86,7 @@ def _fields(job: Job) -> dict:
         invalid_sample_records=rec.invalid_sample_records, error=rec.error,
         stop_reason=rec.stop_reason, warnings=rec.warnings,
         tile_size=rec.tile_size, time_limit_s=rec.time_limit_s, target_error=rec.target_error,
+        core_seconds=round(rec.core_seconds, 4), core_seconds_limit=rec.core_seconds_limit,
         adaptive=rec.samples_adaptively,
         created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,
         updated_at=rec.updated_at,
