@@ -39,7 +39,7 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                share: str = "", adaptive: bool = False,
                independent_samples: bool = False,
                block_size: int = C.ADAPTIVE_BLOCK_SIZE,
-               rays_per_sample: float | None = None) -> bool:
+               work_per_sample: float | None = None) -> bool:
     """Render passes continuing film (each tile from its own film.taken samples).
 
     next_pass_spp(spp_so_far) gives the next pass's spp (0: no more passes); it is asked when a
@@ -49,9 +49,9 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
     share names the render's owner for the backend's fair share across owners.
     adaptive: allocate each pass's samples over the tiles' blocks (tracer.adaptive), estimating the
     variance as Film.variance_of_mean(independent_samples) does, in blocks of block_size pixels
-    square; off, every tile gets the pass's spp. rays_per_sample (workers.split's probe): each
-    task's work for the fair share is its estimated rays, so a heavy render's tasks weigh what
-    they cost.
+    square; off, every tile gets the pass's spp. work_per_sample (workers.split's probe, CPU
+    microseconds a sample): each task's work for the fair share is its pixels x samples x
+    that, so a heavy render's tasks weigh what they cost (scheduling only, never the bits).
     Returns True if cancel ended the render.
     """
     fairness = fairness or itertools.count().__next__
@@ -97,8 +97,8 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
             task = TileTask(scene, r, min(s for s, _ in ranges), n_mean, state, job_id,
                             tuple((u.x0, u.y0, u.w, u.h, s, n)
                                   for u, (s, n) in zip(units[part], ranges)))
-        if rays_per_sample is not None:
-            task = replace(task, cost=r.w * r.h * n_mean * rays_per_sample)
+        if work_per_sample is not None:
+            task = replace(task, cost=r.w * r.h * n_mean * work_per_sample)
         futures[backend.submit(task, priority=priority, fairness=fairness(), share=share)] = (j, i)
 
     if not open_pass():

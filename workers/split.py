@@ -37,8 +37,10 @@ class Split:
     tile_size: int
     pass_spp_cap: int | None
     rays_per_sample: float
-    #: CPU time the probe took (a job counts it among its core-seconds).
+    #: CPU time the probe took (a job counts it among its core-seconds), and that per sample in
+    #: microseconds: the fair share's estimate of the scene's work (scheduling only, never bits).
     probe_cpu_seconds: float = 0.0
+    cpu_us_per_sample: float | None = None
 
 
 def probe_task(scene: CompiledScene, job_id: str = "") -> TileTask:
@@ -73,4 +75,6 @@ def probe_split(backend, scene: CompiledScene, tile_size: int, largest_pass_spp:
     result = backend.submit(task, priority=priority, fairness=fairness, share=share).result()
     split = plan_split(result.rays / (task.rect.w * task.rect.h), scene.width, scene.height,
                        tile_size, largest_pass_spp, max_rays)
-    return Split(split.tile_size, split.pass_spp_cap, split.rays_per_sample, result.cpu_seconds)
+    pixels = task.rect.w * task.rect.h
+    return Split(split.tile_size, split.pass_spp_cap, split.rays_per_sample, result.cpu_seconds,
+                 1e6 * result.cpu_seconds / pixels)

@@ -63,8 +63,8 @@ class TileTask:
     #: Adaptive passes: (x0, y0, w, h, start, count) of each block of rect, which replace
     #: sample_start and sample_count (then the mean count, for the fair share's work).
     blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None
-    #: The fair share's measure of the task's work: estimated rays (pixels x samples x the
-    #: scene's probed rays per sample, workers.split); None counts pixels x samples.
+    #: The fair share's measure of the task's work: estimated CPU microseconds (pixels x samples
+    #: x the scene's probed cost of a sample, workers.split); None counts pixels x samples.
     cost: float | None = None
 
     @property

@@ -82,8 +82,9 @@ class JobRecord(BaseModel):
     passes_done: int = 0
     passes_total: int
     elapsed_s: float = 0.0
-    #: Sum of the landed tiles' CPU times (TileResult.cpu_seconds): what the job cost the pool
-    #: (the daily quota and core_seconds_limit count it).
+    #: Sum of the CPU times of every tile task that came back (TileResult.cpu_seconds; the
+    #: probe's too, and tiles of a pass the job stopped before landing): what the job cost the
+    #: pool (the daily quota and core_seconds_limit count it).
     core_seconds: float = 0.0
     #: The fair-share group the job's tasks are queued under (workers.fairshare); None: its
     #: owner. A batch gives each submission its own, so submissions share the pool evenly.
@@ -94,6 +95,8 @@ class JobRecord(BaseModel):
     split_tile_size: int | None = None
     split_pass_spp: int | None = None
     rays_per_sample: float | None = None
+    #: The probe's CPU microseconds per sample: each task's weight in the fair share.
+    cpu_us_per_sample: float | None = None
     samples: int = 0
     rays: int = 0
     invalid_samples: int = 0

@@ -59,7 +59,7 @@ class JobRunner:
                             s.task_max_rays, priority=rec.priority, fairness=self.manager.next_fairness(),
                             share=self._share(rec), job_id=job.id)
         rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
-        rec.rays_per_sample = split.rays_per_sample
+        rec.rays_per_sample, rec.cpu_us_per_sample = split.rays_per_sample, split.cpu_us_per_sample
         rec.core_seconds += split.probe_cpu_seconds
 
     @staticmethod
@@ -117,12 +117,21 @@ class JobRunner:
             priority=rec.priority, fairness=self.manager.next_fairness, job_id=job.id,
             share=self._share(rec), adaptive=rec.samples_adaptively,
             independent_samples=job.scene.render.independent_samples,
-            rays_per_sample=rec.rays_per_sample)
+            work_per_sample=rec.cpu_us_per_sample, on_result=self._counter(job))
         if canceled:
             if not self.manager.stopping:
                 self.manager.finish(job, JobStatus.canceled, StopReason.canceled)
         elif job.status not in FINISHED:
             self.manager.finish(job, JobStatus.done, StopReason.spp)
+
+    @staticmethod
+    def _counter(job):
+        """on_result for run_passes: every tile's CPU time into the job's core-seconds as it
+        comes back (a pass cut short by a stop cost the pool too)."""
+        def count(result) -> None:
+            with job.lock:
+                job.record.core_seconds += result.cpu_seconds
+        return count
 
     def _land_pass(self, job, results, n: int, seconds: float) -> None:
         """Put one whole pass into the film, persist film and record, add a convergence point."""
@@ -130,10 +139,8 @@ class JobRunner:
         independent = job.scene.render.independent_samples
         with job.lock:
             film = job.film
-            core_seconds = 0.0
             for r in results:
                 film.store(r)
-                core_seconds += r.cpu_seconds
             film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.manager.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
             rec.film_sha256 = film.save(self.manager.store.film_path(job.id))
@@ -141,7 +148,6 @@ class JobRunner:
             rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
             rec.spp_mean = film.mean_spp
             rec.elapsed_s += seconds
-            rec.core_seconds += core_seconds
             rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
             rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
             rec.image_at = _now()
