@@ -3,8 +3,8 @@ classmate changes nothing for the others; a heavy scene's passes are cut into sm
 fixed probe of its rays (never by timing), so its image is the same bits for any worker count.
 
 The scenes are the room's feature set (the kernel variant most tests already compile); the
-heavy one has its lamp reflect and no Russian roulette before its max_depth, so every path runs
-max_depth segments (about 2.4 rays a segment with next-event estimation)."""
+heavy one has its lamp reflect and no Russian roulette before its max_depth, so its paths run
+hundreds of segments."""
 import contextlib
 import json
 import time
@@ -21,12 +21,12 @@ from tracer import parse_scene
 from workers import LocalPool
 from workers.split import SPLIT_TILE_QUANTUM, plan_split
 
-#: The heavy scene's path length (segments): about 1,200 rays a sample, 150 times the room's.
+#: The heavy scene's longest path (segments): about 940 rays a sample, 100 times the room's.
 HEAVY_DEPTH = 500
 #: Ray cap of one task in these tests: small, so a 32x32 heavy image is split into many tasks
 #: (the default, 4 million, splits only images hundreds of pixels wide).
 TEST_TASK_RAYS = 100_000
-#: The budget of core-seconds: the heavy scene needs about 0.1 core-second a sample at 32x32
+#: The budget of core-seconds: the heavy scene needs about 0.15 core-second a sample at 32x32
 #: (so it stops at its budget, well before its 16 spp), an ordinary 16x16 room about 0.5 ms
 #: (so it reaches its 16 spp with the budget nearly untouched, however slow the machine).
 BUDGET_CORE_S = 0.2
