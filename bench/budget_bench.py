@@ -2,9 +2,9 @@
 
 Makes a course of six ordinary submissions (the room, colours varied) and one heavy one (the
 room with a reflecting lamp, max_depth 2,500 and no Russian roulette before it: paths of
-hundreds of segments, about 1,200 rays a sample against the room's 9), and runs `paintfarm batch` on it twice, with the heavy one and without, under
-one budget (default --spp 16 --size 128x128 --time-limit-s 5 --workers 2). Prints one JSON line
-per run: wall time, and per submission the spp reached, its stop reason, its render (wall)
+hundreds of segments, about 1,200 rays a sample against the room's 9), and runs
+`paintfarm batch` on it twice, with the heavy one and without, under one budget (default
+--spp 16 --size 128x128 --time-limit-s 5 --workers 2). Prints one JSON line per run: wall time, and per submission the spp reached, its stop reason, its render (wall)
 seconds and, where the report has them, its core-seconds and whether it stopped at its budget.
 
 --checkout DIR runs another checkout's code (e.g. the main branch: the figures before), with
