@@ -42,7 +42,10 @@ class JobRunner:
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()
-            if rec.split_tile_size is None:
+            if rec.split_tile_size is None and rec.passes_done:
+                # A film begun before jobs were split: continue it with the tiles it began with.
+                rec.split_tile_size = rec.tile_size
+            elif rec.split_tile_size is None:
                 self._probe(job, compiled)
             self.manager.notify(job, persist=True)
             self._render_passes(job, compiled)
@@ -56,11 +59,15 @@ class JobRunner:
         rec = job.record
         s = self.manager.settings
         split = probe_split(self.manager.backend, compiled, rec.tile_size, s.pass_max_spp,
-                            s.task_max_rays, priority=rec.priority, fairness=self.manager.next_fairness(),
-                            share=self._share(rec), job_id=job.id)
-        rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
-        rec.rays_per_sample, rec.cpu_us_per_sample = split.rays_per_sample, split.cpu_us_per_sample
-        rec.core_seconds += split.probe_cpu_seconds
+                            s.task_max_rays, priority=rec.priority,
+                            fairness=self.manager.next_fairness(), share=self._share(rec),
+                            job_id=job.id)
+        with job.lock:
+            rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
+            rec.rays_per_sample = split.rays_per_sample
+            rec.cpu_us_per_sample = split.cpu_us_per_sample
+            rec.core_seconds += split.probe_cpu_seconds
+            rec.passes_total = len(self.schedule(rec))
 
     @staticmethod
     def _share(rec: JobRecord) -> str:
