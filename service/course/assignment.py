@@ -51,7 +51,8 @@ class NoInvalidSamples(_Strict):
 
 
 class WithinBudget(_Strict):
-    """Rendered to its spp before the time limit (a stop at the time limit fails)."""
+    """Rendered to its spp within its budget (a stop at the time limit or at the budget of
+    core-seconds fails)."""
     kind: Literal["within_budget"]
 
 
@@ -111,7 +112,8 @@ class TestSpec(_Strict):
 class Budget(_Strict):
     spp: int | None = Field(None, ge=1)
     size: str | None = Field(None, pattern=r"^[1-9][0-9]{0,5}x[1-9][0-9]{0,5}$")
-    time_limit_s: float | None = Field(None, gt=0)
+    time_limit_s: float | None = Field(None, gt=0, description="each submission's budget of "
+                                       "core-seconds (the CPU time of its own tiles)")
     target_error: float | None = Field(None, gt=0)
 
 
