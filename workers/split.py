@@ -20,15 +20,18 @@ import math
 from dataclasses import dataclass
 
 from tracer import CompiledScene, Rect
+from tracer import constants as C
 
 from .task import TileTask
 
 #: The probe renders a square of this many pixels a side (or the whole image, if smaller) at the
 #: image's centre, one sample per pixel.
 PROBE_SIDE = 16
-#: A split tile's side is a multiple of this (adaptive sampling's blocks fit it whole), unless
-#: even one such square is too much; then any side from 1 up.
-SPLIT_TILE_QUANTUM = 8
+#: A split tile's side is a multiple of adaptive sampling's block (tracer.tiles.block_grid cuts
+#: blocks inside a tile, and finer blocks bias a firefly-heavy pixel's mean: tracer.constants),
+#: unless one such square of one sample is already too much; then any side from 1 up, and the
+#: blocks are the tiles.
+SPLIT_TILE_QUANTUM = C.ADAPTIVE_BLOCK_SIZE
 
 
 @dataclass(frozen=True)

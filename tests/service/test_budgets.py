@@ -62,10 +62,13 @@ def test_the_split_follows_rays_per_sample_alone():
     # The room (9 rays a sample) is not split: its tiles and passes stay as asked.
     s = plan_split(9.0, 256, 256, 64, 64, 4_000_000)
     assert (s.tile_size, s.pass_spp_cap) == (64, None)
-    # 5,000 rays a sample: 800 pixels a one-sample task -> a side of 28, down to a multiple of
-    # the quantum (24), and 4e6 / (24 * 24 * 5000) = 1.39 -> one sample a pass.
-    s = plan_split(5000.0, 128, 128, 64, 64, 4_000_000)
-    assert (s.tile_size, s.pass_spp_cap) == (24, 1) and s.tile_size % SPLIT_TILE_QUANTUM == 0
+    # 1,200 rays a sample: 3,333 pixels a one-sample task -> a side of 57, down to a multiple of
+    # the quantum (32, adaptive sampling's block), and 4e6 / (32 * 32 * 1200) = 3.26 -> 3 spp.
+    s = plan_split(1200.0, 128, 128, 64, 64, 4_000_000)
+    assert (s.tile_size, s.pass_spp_cap) == (32, 3) and s.tile_size % SPLIT_TILE_QUANTUM == 0
+    # 5,000 rays a sample: 800 pixels -> a side of 28, below the quantum: kept, one spp a pass.
+    assert plan_split(5000.0, 128, 128, 64, 64, 4_000_000).pass_spp_cap == 1
+    assert plan_split(5000.0, 128, 128, 64, 64, 4_000_000).tile_size == 28
     # A tile clipped by a small image holds fewer pixels: the pass cap counts those.
     assert plan_split(100.0, 16, 16, 64, 64, 100_000).pass_spp_cap == 100_000 // (256 * 100)
     # Below one quantum the side is what fits (here 4: 16 pixels of 6,000 rays = 96,000).
