@@ -85,6 +85,7 @@ class JobRunner:
         schedule = self.schedule(rec)
         job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
         opened = [rec.passes_done]
+        budget_spent = [False]
 
         def next_pass_spp(done: int) -> int:
             if rec.replay_spp:  # rendering a lost film again: its passes exactly
@@ -96,8 +97,14 @@ class JobRunner:
             if done >= rec.spp_target:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
+            n = fit_time_limit(rec, min(n, rec.spp_target - done))
+            pixels = job.scene.render.width * job.scene.render.height
+            n = fit_core_budget(rec, n, done, pixels)
+            if n == 0:  # the passes open already spend the budget: stop once they land
+                budget_spent[0] = True
+                return 0
             opened[0] += 1
-            return fit_core_budget(rec, fit_time_limit(rec, min(n, rec.spp_target - done)))
+            return n
 
         def land(results, n: int, seconds: float) -> bool:
             self._land_pass(job, results, n, seconds)
@@ -129,7 +136,8 @@ class JobRunner:
             if not self.manager.stopping:
                 self.manager.finish(job, JobStatus.canceled, StopReason.canceled)
         elif job.status not in FINISHED:
-            self.manager.finish(job, JobStatus.done, StopReason.spp)
+            self.manager.finish(job, JobStatus.done,
+                                StopReason.core_budget if budget_spent[0] else StopReason.spp)
 
     @staticmethod
     def _counter(job):
@@ -177,14 +185,30 @@ def fit_time_limit(rec: JobRecord, n: int) -> int:
     spp_per_s = rec.spp_done / rec.elapsed_s
     return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
 
-def fit_core_budget(rec: JobRecord, n: int) -> int:
-    """Shrink the next pass so it ends near the core-second budget, from the job's own samples
-    per core-second so far (timing, like fit_time_limit: where a budget stops depends on it)."""
+def fit_core_budget(rec: JobRecord, n: int, opened_spp: int, pixels: int) -> int:
+    """The next pass's spp under a core-second budget: n, shrunk to what the budget has left
+    once the passes opened so far (opened_spp, landed or in flight) are paid for, to the
+    nearest whole spp; 0 when that is none (open no more). A pass costs the job's own core-seconds per spp so far,
+    or before any pass landed the probe's CPU time per sample (timing, like fit_time_limit:
+    where a budget stops depends on it)."""
     limit = rec.core_seconds_limit
-    if not limit or rec.core_seconds <= 0 or rec.spp_done == 0:
+    if not limit:
         return n
-    spp_per_core_s = rec.spp_done / rec.core_seconds
-    return max(1, min(n, int((limit - rec.core_seconds) * spp_per_core_s)))
+    if rec.spp_done > 0 and rec.core_seconds > 0:
+        per_spp = rec.core_seconds / rec.spp_done
+    elif rec.cpu_us_per_sample:
+        per_spp = rec.cpu_us_per_sample * pixels * 1e-6
+    else:
+        return n
+    # Tiles of passes in flight that came back are in core_seconds already: the estimate of
+    # what is committed leans high, so a budget is passed by less, never more, for it.
+    committed = rec.core_seconds + max(0, opened_spp - rec.spp_done) * per_spp
+    # Passes of whole spp: end at the boundary nearest the budget (within half a pass's
+    # estimated cost either way), and always render one pass (an image).
+    left = int((limit - committed) / per_spp + 0.5) if committed < limit else 0
+    if left <= 0:
+        return 0 if opened_spp > 0 else 1
+    return min(n, left)
 
 
 def stop_rule(rec: JobRecord) -> StopReason | None:

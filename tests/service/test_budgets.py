@@ -105,11 +105,14 @@ def test_a_heavy_submission_leaves_the_others_their_budget(tmp_path):
         assert (rows[s].spp, rows[s].stop_reason, rows[s].at_budget) == (SPP, "spp", False)
         assert rows[s].core_seconds < BUDGET_CORE_S and rows[s].budget_core_s == BUDGET_CORE_S
         assert np.array_equal(images[s], alone_images[s])
-    # The heavy one: stopped at its own budget, at a pass boundary past it, having been cut
-    # into tasks of at most TEST_TASK_RAYS rays.
+    # The heavy one: stopped by its own budget, at the pass boundary where its cost (its own
+    # core-seconds per spp) reaches it: within a pass or so either way (the tolerance here is
+    # loose: the estimate of a pass's cost is timing), having been cut into tasks of at most
+    # TEST_TASK_RAYS rays.
     z = rows["zed"]
     assert (z.stop_reason, z.at_budget) == ("core_budget", True) and 1 <= z.spp < SPP
-    assert z.core_seconds >= BUDGET_CORE_S
+    per_spp = z.core_seconds / z.spp
+    assert BUDGET_CORE_S - 2 * per_spp <= z.core_seconds <= BUDGET_CORE_S + 2 * per_spp
     assert heavy_job.split_tile_size < 32 and heavy_job.split_pass_spp is not None
     side = heavy_job.split_tile_size
     assert side * side * heavy_job.split_pass_spp * heavy_job.rays_per_sample <= TEST_TASK_RAYS
