@@ -70,7 +70,7 @@ class JobRecord(BaseModel):
     tile_size: int
     time_limit_s: float | None = None
     #: Budget of core-seconds (the CPU time of the job's own tiles): a batch's time budget, the
-    #: same whatever else shares the pool. Stops at the first pass boundary at or past it.
+    #: same whatever else shares the pool. Stops at the pass boundary nearest it.
     core_seconds_limit: float | None = None
     target_error: float | None = None
     #: The request's adaptive option: None means on with a time limit or a target error.

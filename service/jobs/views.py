@@ -43,7 +43,7 @@ class JobSummary(BaseModel):
     core_seconds: float = Field(description="CPU time the job's landed tiles took, summed over "
                                             "cores")
     core_seconds_limit: float | None = Field(description="budget of core-seconds (batches): the "
-                                             "job stops at the first pass boundary at or past it")
+                                             "job stops at the pass boundary nearest it")
     target_error: float | None
     adaptive: bool = Field(description="whether this job samples adaptively (the request's "
                            "adaptive, or its default)")
