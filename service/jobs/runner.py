@@ -3,7 +3,9 @@
 JobRunner.run is the body of a job's thread (the manager starts it): compile the scene's kernel
 in a compile process, then render passes on the shared pool (pipelined: workers.passes), land
 each whole pass in the film, persist film and record, and stop by the first rule that holds:
-spp reached, target error met, time limit spent. The budget rules and the ETA are plain
+spp reached, target error met, time limit spent, core-second budget spent. Before the first
+pass, the scene is probed once (workers.split) to cut heavy scenes' passes into tasks of about a
+core-second: smaller tiles, fewer samples per pass. The budget rules and the ETA are plain
 functions of the record, so they can be read and tested without a running job.
 """
 from __future__ import annotations
@@ -12,8 +14,9 @@ import math
 import time
 import traceback
 
-from tracer import Film, compile_scene, tile_grid
+from tracer import Film, compile_scene, pass_schedule, tile_grid
 from workers.passes import run_passes
+from workers.split import probe_split
 
 from service.jobs.records import FINISHED, ConvergencePoint, JobRecord, JobStatus, StopReason
 
@@ -39,6 +42,11 @@ class JobRunner:
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()
+            if rec.split_tile_size is None and rec.passes_done:
+                # A film begun before jobs were split: continue it with the tiles it began with.
+                rec.split_tile_size = rec.tile_size
+            elif rec.split_tile_size is None:
+                self._probe(job, compiled)
             self.manager.notify(job, persist=True)
             self._render_passes(job, compiled)
         except Exception as err:  # a job fails alone; the service goes on
@@ -46,12 +54,38 @@ class JobRunner:
                 detail = str(err) or traceback.format_exc(limit=3)
                 self.manager.finish(job, JobStatus.failed, StopReason.failed, f"{type(err).__name__}: {detail}")
 
+    def _probe(self, job, compiled) -> None:
+        """Split the job's passes by the scene's cost (workers.split); kept in the record."""
+        rec = job.record
+        s = self.manager.settings
+        split = probe_split(self.manager.backend, compiled, rec.tile_size, s.pass_max_spp,
+                            s.task_max_rays, priority=rec.priority,
+                            fairness=self.manager.next_fairness(), share=self._share(rec),
+                            job_id=job.id)
+        with job.lock:
+            rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
+            rec.rays_per_sample = split.rays_per_sample
+            rec.cpu_us_per_sample = split.cpu_us_per_sample
+            rec.core_seconds += split.probe_cpu_seconds
+            rec.passes_total = len(self.schedule(rec))
+
+    @staticmethod
+    def _share(rec: JobRecord) -> str:
+        return rec.share if rec.share is not None else (rec.owner or "")
+
+    def schedule(self, rec: JobRecord) -> list[int]:
+        """The job's pass sizes: the service's schedule with the split's cap on a pass."""
+        s = self.manager.settings
+        largest = min(s.pass_max_spp, rec.split_pass_spp or s.pass_max_spp)
+        return pass_schedule(rec.spp_target, s.first_pass_spp, s.pass_growth, largest)
+
     def _render_passes(self, job, compiled) -> None:
         """Render the remaining passes on the shared pool (pipelined: workers.passes)."""
         rec = job.record
-        schedule = self.manager.pass_schedule(rec.spp_target)
+        schedule = self.schedule(rec)
         job.film.spp_done, job.film.passes_done = rec.spp_done, rec.passes_done
         opened = [rec.passes_done]
+        budget_spent = [False]
 
         def next_pass_spp(done: int) -> int:
             if rec.replay_spp:  # rendering a lost film again: its passes exactly
@@ -63,8 +97,14 @@ class JobRunner:
             if done >= rec.spp_target:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
+            n = fit_time_limit(rec, min(n, rec.spp_target - done))
+            pixels = job.scene.render.width * job.scene.render.height
+            n = fit_core_budget(rec, n, done, pixels)
+            if n == 0:  # the passes open already spend the budget: stop once they land
+                budget_spent[0] = True
+                return 0
             opened[0] += 1
-            return fit_time_limit(rec, min(n, rec.spp_target - done))
+            return n
 
         def land(results, n: int, seconds: float) -> bool:
             self._land_pass(job, results, n, seconds)
@@ -84,17 +124,29 @@ class JobRunner:
                 job.tiles_done, job.tiles_total, job.pass_spp = done, total, spp
                 self.manager.notify(job)  # wakes event streams only when a tile came back
 
+        tile_size = rec.split_tile_size or rec.tile_size
         canceled = run_passes(
-            self.manager.backend, compiled, tile_grid(compiled.width, compiled.height, rec.tile_size),
+            self.manager.backend, compiled, tile_grid(compiled.width, compiled.height, tile_size),
             job.film, next_pass_spp, land, cancel=job.cancel, progress=progress,
             priority=rec.priority, fairness=self.manager.next_fairness, job_id=job.id,
-            share=rec.owner or "", adaptive=rec.samples_adaptively,
-            independent_samples=job.scene.render.independent_samples)
+            share=self._share(rec), adaptive=rec.samples_adaptively,
+            independent_samples=job.scene.render.independent_samples,
+            work_per_sample=rec.cpu_us_per_sample, on_result=self._counter(job))
         if canceled:
             if not self.manager.stopping:
                 self.manager.finish(job, JobStatus.canceled, StopReason.canceled)
         elif job.status not in FINISHED:
-            self.manager.finish(job, JobStatus.done, StopReason.spp)
+            self.manager.finish(job, JobStatus.done,
+                                StopReason.core_budget if budget_spent[0] else StopReason.spp)
+
+    @staticmethod
+    def _counter(job):
+        """on_result for run_passes: every tile's CPU time into the job's core-seconds as it
+        comes back (a pass cut short by a stop cost the pool too)."""
+        def count(result) -> None:
+            with job.lock:
+                job.record.core_seconds += result.cpu_seconds
+        return count
 
     def _land_pass(self, job, results, n: int, seconds: float) -> None:
         """Put one whole pass into the film, persist film and record, add a convergence point."""
@@ -102,10 +154,8 @@ class JobRunner:
         independent = job.scene.render.independent_samples
         with job.lock:
             film = job.film
-            core_seconds = 0.0
             for r in results:
                 film.store(r)
-                core_seconds += r.seconds
             film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.manager.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
             rec.film_sha256 = film.save(self.manager.store.film_path(job.id))
@@ -113,7 +163,6 @@ class JobRunner:
             rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
             rec.spp_mean = film.mean_spp
             rec.elapsed_s += seconds
-            rec.core_seconds += core_seconds
             rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
             rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
             rec.image_at = _now()
@@ -122,7 +171,7 @@ class JobRunner:
             rec.convergence.append(ConvergencePoint(
                 elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
                 relmse=rel if finite else None, rmse=rmse if finite else None))
-        remaining = self.manager.pass_schedule(rec.spp_target)[rec.passes_done:]
+        remaining = self.schedule(rec)[rec.passes_done:]
         rec.passes_total = rec.passes_done + (len(remaining) if rec.spp_done < rec.spp_target else 0)
         self.manager.notify(job, persist=True)
 
@@ -136,8 +185,35 @@ def fit_time_limit(rec: JobRecord, n: int) -> int:
     spp_per_s = rec.spp_done / rec.elapsed_s
     return max(1, min(n, int((limit - rec.elapsed_s) * spp_per_s)))
 
+def fit_core_budget(rec: JobRecord, n: int, opened_spp: int, pixels: int) -> int:
+    """The next pass's spp under a core-second budget: n, shrunk to what the budget has left
+    once the passes opened so far (opened_spp, landed or in flight) are paid for, to the
+    nearest whole spp; 0 when that is none (open no more). A pass costs the job's own core-seconds per spp so far,
+    or before any pass landed the probe's CPU time per sample (timing, like fit_time_limit:
+    where a budget stops depends on it)."""
+    limit = rec.core_seconds_limit
+    if not limit:
+        return n
+    if rec.spp_done > 0 and rec.core_seconds > 0:
+        per_spp = rec.core_seconds / rec.spp_done
+    elif rec.cpu_us_per_sample:
+        per_spp = rec.cpu_us_per_sample * pixels * 1e-6
+    else:
+        return n
+    # Tiles of passes in flight that came back are in core_seconds already: the estimate of
+    # what is committed leans high, so a budget is passed by less, never more, for it.
+    committed = rec.core_seconds + max(0, opened_spp - rec.spp_done) * per_spp
+    # Passes of whole spp: end at the boundary nearest the budget (within half a pass's
+    # estimated cost either way), and always render one pass (an image).
+    left = int((limit - committed) / per_spp + 0.5) if committed < limit else 0
+    if left <= 0:
+        return 0 if opened_spp > 0 else 1
+    return min(n, left)
+
+
 def stop_rule(rec: JobRecord) -> StopReason | None:
-    """Why the job stops now (spp reached, target error met, time limit spent), or None."""
+    """Why the job stops now (spp reached, target error met, time limit or core-second budget
+    spent), or None."""
     if rec.spp_done >= rec.spp_target:
         return StopReason.spp
     target = rec.target_error
@@ -146,6 +222,8 @@ def stop_rule(rec: JobRecord) -> StopReason | None:
         return StopReason.target_error
     if rec.time_limit_s and rec.elapsed_s >= rec.time_limit_s:
         return StopReason.time_limit
+    if rec.core_seconds_limit and rec.core_seconds >= rec.core_seconds_limit:
+        return StopReason.core_budget
     return None
 
 
@@ -164,4 +242,8 @@ def eta_seconds(job) -> float | None:
         etas.append(max(0.0, rec.spp_done * (last / rec.target_error - 1.0)) / rate)
     if rec.time_limit_s:
         etas.append(max(0.0, rec.time_limit_s - rec.elapsed_s))
+    if rec.core_seconds_limit and rec.core_seconds > 0:
+        # Core-seconds accrue at the job's own rate so far, per second of its render time.
+        rate_core = rec.core_seconds / rec.elapsed_s
+        etas.append(max(0.0, rec.core_seconds_limit - rec.core_seconds) / rate_core)
     return min(etas)
