@@ -101,6 +101,20 @@ class Settings(BaseModel):
     #: spp of a batch's reference render when it is given as a scene (--reference-scene).
     batch_reference_spp: int = 4096
 
+    # A job posted with its files (POST /jobs as multipart: the scene and its files, or a zip of
+    # the scene's folder; service/jobs/job_files.py), under the rules batches keep.
+    #: Body size of a multipart POST /jobs (a JSON POST keeps max_body_bytes).
+    job_max_upload_bytes: int = Field(64 << 20, ge=1)
+    #: Files (file parts, or zip entries) one job may bring.
+    job_max_files: int = Field(256, ge=1)
+    #: Uncompressed bytes of all of a job's files together.
+    job_max_total_bytes: int = Field(256 << 20, ge=1)
+    #: Uncompressed bytes of one file of a job (a mesh, an image).
+    job_max_file_bytes: int = Field(128 << 20, ge=1)
+    #: A zip entry over 1 MiB that decompresses more than this many times its packed size is
+    #: refused as a zip bomb (meshes and images compress 1-20x).
+    job_max_compression_ratio: int = Field(200, ge=1)
+
     @classmethod
     def from_env(cls, **overrides) -> "Settings":
         values = {}

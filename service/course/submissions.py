@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import stat
 import unicodedata
 import zipfile
 from dataclasses import dataclass, field
@@ -30,22 +29,15 @@ from pathlib import Path, PurePosixPath
 
 from service.config import Settings
 from service.course.report import student_dirname
+from service.jobs.uploads import (Caps, FileRefused, UploadRefused, copy_capped, entry_parts,
+                                  extract_entry, open_zip, unsafe_name)
 
 #: Entries that archivers add and nobody submitted.
 IGNORED_TOP_LEVEL = ("__MACOSX",)
-#: Read and write in chunks of this size, so caps are checked while decompressing.
-CHUNK_BYTES = 1 << 20
-#: Files smaller than this are never judged by their compression ratio (tiny files of zeros
-#: compress thousands of times and are harmless).
-RATIO_MIN_BYTES = 1 << 20
 
-
-class BatchInputError(ValueError):
-    """The batch itself cannot run (unreadable input, a batch-wide cap). ``errors``: one line each."""
-
-    def __init__(self, errors: list[str]):
-        self.errors = errors
-        super().__init__("; ".join(errors))
+#: The batch itself cannot run (unreadable input, a batch-wide cap); ``errors``: one line each.
+#: The shared upload rules (service.jobs.uploads) raise it as UploadRefused.
+BatchInputError = UploadRefused
 
 
 @dataclass
@@ -67,18 +59,6 @@ def _student_of(parts: tuple[str, ...]) -> str:
     return top[:-5] if len(parts) == 1 and top.lower().endswith(".json") else top
 
 
-def unsafe_name(parts: tuple[str, ...]) -> str | None:
-    """Why a relative path may not be written, or None if it is safe."""
-    for p in parts:
-        if p in ("", ".", ".."):
-            return "path escapes its folder ('..' or an empty component)"
-        if "\x00" in p:
-            return "path contains a NUL byte"
-        if len(p.encode("utf-8", "surrogateescape")) > 255:
-            return "path component longer than 255 bytes"
-    return None
-
-
 def student_id_problem(student: str) -> str | None:
     """Why a student id cannot name a folder of its own, or None."""
     if unsafe_name((student,)):
@@ -91,66 +71,14 @@ def student_id_problem(student: str) -> str | None:
 
 
 # --- zip ------------------------------------------------------------------------------------------
-def _entry_parts(info: zipfile.ZipInfo) -> tuple[tuple[str, ...], str | None]:
-    """The entry's path components, and why it is unsafe (None if safe)."""
-    name = info.filename.replace("\\", "/")
-    if name.startswith("/") or (len(name) > 1 and name[1] == ":"):
-        return tuple(p for p in name.split("/") if p), "absolute path refused"
-    parts = tuple(name.rstrip("/").split("/"))
-    problem = unsafe_name(parts)
-    if problem:
-        return parts, problem
-    if stat.S_ISLNK(info.external_attr >> 16):
-        return parts, "symbolic link refused (links are never followed)"
-    return parts, None
-
-
-def _copy_capped(src, dst: Path, limit: int, what: str, settings: Settings, budget: list[int],
-                 compressed: int | None = None) -> None:
-    """Copy a stream to dst, counting bytes against the per-file cap, the ratio cap and the
-    batch's remaining total (budget[0])."""
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    written = 0
-    with open(dst, "wb") as out:
-        while True:
-            chunk = src.read(CHUNK_BYTES)
-            if not chunk:
-                break
-            written += len(chunk)
-            if written > limit:
-                raise _FileRefused(f"{what}: larger than {limit} bytes (setting "
-                                   f"PAINTFARM_BATCH_MAX_FILE_BYTES)")
-            if compressed is not None and written > RATIO_MIN_BYTES and \
-                    written > settings.batch_max_compression_ratio * max(compressed, 1):
-                raise _FileRefused(f"{what}: compressed more than "
-                                   f"{settings.batch_max_compression_ratio}:1, refused as a zip "
-                                   f"bomb (setting PAINTFARM_BATCH_MAX_COMPRESSION_RATIO)")
-            budget[0] -= len(chunk)
-            if budget[0] < 0:
-                raise BatchInputError([f"input: more than {settings.batch_max_total_bytes} bytes "
-                                       f"uncompressed (setting PAINTFARM_BATCH_MAX_TOTAL_BYTES)"])
-            out.write(chunk)
-
-
-class _FileRefused(Exception):
-    pass
-
-
 def _unpack_zip(path: Path, staging: Path, settings: Settings) -> dict[str, list[str]]:
     """Extract the safe entries of a zip into staging; return errors keyed by top-level name."""
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as err:
-        raise BatchInputError([f"input: not a readable zip file ({err})"]) from None
+    caps = Caps.batch(settings)
     errors: dict[str, list[str]] = {}
-    with zf:
-        infos = zf.infolist()
-        if len(infos) > settings.batch_max_entries:
-            raise BatchInputError([f"input: {len(infos)} zip entries exceed the limit of "
-                                   f"{settings.batch_max_entries} (setting PAINTFARM_BATCH_MAX_ENTRIES)"])
-        budget = [settings.batch_max_total_bytes]
-        for info in infos:
-            parts, problem = _entry_parts(info)
+    with open_zip(path, caps) as zf:
+        budget = [caps.max_total_bytes]
+        for info in zf.infolist():
+            parts, problem = entry_parts(info)
             if not parts or (not problem and any(p.startswith(".") for p in parts)) or \
                     parts[0] in IGNORED_TOP_LEVEL:
                 continue  # dot-files (.DS_Store, .git) and __MACOSX/ are nobody's submission
@@ -165,24 +93,18 @@ def _unpack_zip(path: Path, staging: Path, settings: Settings) -> dict[str, list
                 (staging.joinpath(*parts)).mkdir(parents=True, exist_ok=True)
                 continue
             try:
-                with zf.open(info) as src:
-                    _copy_capped(src, staging.joinpath(*parts), settings.batch_max_file_bytes,
-                                 info.filename, settings, budget, info.compress_size)
-            except _FileRefused as err:
-                staging.joinpath(*parts).unlink(missing_ok=True)
-                errors.setdefault(top, []).append(str(err))
-            except (zipfile.BadZipFile, RuntimeError, OSError, EOFError) as err:
-                # RuntimeError: an encrypted entry; BadZipFile: a CRC mismatch.
-                staging.joinpath(*parts).unlink(missing_ok=True)
-                errors.setdefault(top, []).append(f"{info.filename}: cannot be extracted ({err})")
+                extract_entry(zf, info, staging.joinpath(*parts), caps, budget)
+            except FileRefused as err:
+                errors.setdefault(top, []).append(f"{info.filename}: {err.rule}")
     return errors
 
 
 # --- folder ---------------------------------------------------------------------------------------
 def _copy_folder(src: Path, staging: Path, settings: Settings) -> dict[str, list[str]]:
     """Copy a submissions folder into staging, never following links."""
+    caps = Caps.batch(settings)
     errors: dict[str, list[str]] = {}
-    budget = [settings.batch_max_total_bytes]
+    budget = [caps.max_total_bytes]
     count = 0
     for root, dirs, files in os.walk(src, followlinks=False):
         rel = Path(root).relative_to(src)
@@ -211,11 +133,10 @@ def _copy_folder(src: Path, staging: Path, settings: Settings) -> dict[str, list
                 continue
             try:
                 with open(p, "rb") as f:
-                    _copy_capped(f, staging / relp, settings.batch_max_file_bytes,
-                                 relp.as_posix(), settings, budget)
-            except _FileRefused as err:
+                    copy_capped(f, staging / relp, caps, budget)
+            except FileRefused as err:
                 (staging / relp).unlink(missing_ok=True)
-                errors.setdefault(top, []).append(str(err))
+                errors.setdefault(top, []).append(f"{relp.as_posix()}: {err.rule}")
             except OSError as err:
                 errors.setdefault(top, []).append(f"{relp.as_posix()}: cannot be read ({err.strerror})")
     return errors
