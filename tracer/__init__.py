@@ -6,7 +6,7 @@ closest_hits (cast single rays), triangle_backend / embree_available (what trian
 through in this process: Embree 4, or the float64 BVH where it cannot load).
 """
 from .compile import CompiledScene, Features, compile_scene
-from .durable import check_file, sha256_file, write_bytes_durably, write_durably
+from .durable import check_file, fsync_dir, fsync_tree, sha256_file, write_bytes_durably, write_durably
 from .embree import available as embree_available, describe as triangle_backend
 from .film import Film, relmse
 from .image_io import encode_image, read_image, to_display, write_image
@@ -16,7 +16,7 @@ from .scene import (DEFAULT_SCENE, Scene, SceneError, builtin_scenes, error_path
                     scene_path)
 from .tiles import Rect, TileResult, TileState, pass_schedule, render_tile, tile_grid, warm_up
 
-__all__ = ["check_file", "sha256_file", "write_bytes_durably", "write_durably", "DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
+__all__ = ["check_file", "fsync_dir", "fsync_tree", "sha256_file", "write_bytes_durably", "write_durably", "DEFAULT_SCENE", "CompiledScene", "Features", "compile_scene", "Film", "relmse", "encode_image",
            "read_image", "to_display", "write_image", "Scene", "SceneError", "builtin_scenes",
            "load_scene", "parse_scene", "error_path", "Rect", "TileResult", "TileState", "pass_schedule",
            "render_tile", "tile_grid", "warm_up", "Replay", "replay",

@@ -38,6 +38,21 @@ def fsync_dir(folder: str | Path) -> None:
         os.close(fd)
 
 
+def fsync_tree(folder: str | Path) -> None:
+    """fsync every file and folder under folder (and folder itself), deepest first: files that
+    were written plainly (an upload, unpacked) are then on disk before a rename publishes them."""
+    root = Path(folder)
+    for path in sorted(root.rglob("*"), key=lambda p: len(p.parts), reverse=True):
+        if path.is_symlink():
+            continue
+        if path.is_dir():
+            fsync_dir(path)
+        else:
+            with open(path, "rb") as f:
+                os.fsync(f.fileno())
+    fsync_dir(root)
+
+
 def partial_path(path: Path) -> Path:
     """The temporary file beside path: hidden, and with path's suffix, so writers that pick a
     format by the file name (EXR, PNG) write the right one."""

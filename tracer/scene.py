@@ -113,8 +113,8 @@ class ImageTexture(_Strict):
         from . import textures  # OpenImageIO: only scenes with images pay for the import
         base_dir = (info.context or {}).get("base_dir")
         if base_dir is None:
-            raise ValueError("file: image files are only allowed in scene files and batch "
-                             "submissions")
+            raise ValueError("file: image files are only allowed in scene files, batch "
+                             "submissions and jobs posted with their files (multipart)")
         try:
             self._texels = textures.load_image(Path(base_dir), self.file, self.raw)
         except ValueError as err:
@@ -365,8 +365,9 @@ class Mesh(_Strict):
                 raise ValueError("file: give either file or vertices and faces, not both")
             base_dir = (info.context or {}).get("base_dir")
             if base_dir is None:
-                raise ValueError("file: mesh files are only allowed in scene files and batch "
-                                 "submissions; use inline vertices/faces")
+                raise ValueError("file: mesh files are only allowed in scene files, batch "
+                                 "submissions and jobs posted with their files (multipart); "
+                                 "or use inline vertices/faces")
             if self.uvs is not None:
                 raise ValueError("uvs: a mesh file brings its own texture coordinates")
             try:

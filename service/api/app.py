@@ -22,8 +22,9 @@ from service.jobs.denoise import Denoiser
 from service.jobs.manager import JobManager
 from service.course.batches import BatchManager
 from service.auth.quotas import RateLimiter
-from service.api.routes import batches, denoised, events, health, images, jobs, ui
+from service.api.routes import batches, denoised, events, health, images, job_upload, jobs, ui
 from service.api.scene_schema import openapi_components
+from service.jobs import job_files
 from service.jobs.store import Store
 from workers import LocalPool
 from workers.lifeline import STOP_GRACE_S as LOCAL_STOP_GRACE_S
@@ -94,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         "`paintfarm token add NAME --role staff --data-dir %s`.",
                         settings.host, settings.port, settings.data_dir)
         store = Store(settings.data_dir)  # first: a damaged database stops the start here
+        job_files.clear_staging(settings.data_dir)  # uploads a crash left half-staged
         # One line saying what triangles trace through: a broken Embree install shows here, and
         # triangles still render, through the float64 BVH (slower).
         if tracer.embree_available():
@@ -131,7 +133,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.denoiser = Denoiser(settings.denoise_cache_images)
     errors.install(app)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, drain=settings.max_drain_bytes,
-                       upload_limit=settings.batch_max_upload_bytes)
+                       upload_limit=settings.batch_max_upload_bytes,
+                       job_files_limit=settings.job_max_upload_bytes)
+    app.include_router(job_upload.router)  # before jobs: it takes only multipart POST /jobs
     app.include_router(jobs.router)
     app.include_router(images.router)
     app.include_router(batches.router)

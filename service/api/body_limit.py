@@ -14,24 +14,34 @@ import json
 from service.errors import body as error_body
 
 
-#: The one route with a limit of its own: a batch upload is a zip of a whole class's scenes.
+#: Routes with a limit of their own: a batch upload is a zip of a whole class's scenes; a job
+#: posted as multipart brings its meshes and images (a JSON POST /jobs keeps the body limit).
 UPLOAD_ROUTE = ("POST", "/batches")
+JOB_FILES_ROUTE = ("POST", "/jobs")
 
 
 class BodyLimit:
-    def __init__(self, app, limit: int, drain: int, upload_limit: int | None = None):
+    def __init__(self, app, limit: int, drain: int, upload_limit: int | None = None,
+                 job_files_limit: int | None = None):
         self.app = app
         self.body_limit = limit
         self.upload_limit = upload_limit or limit
+        self.job_files_limit = job_files_limit or limit
         self.drain = drain
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
-        upload = (scope["method"], scope["path"].rstrip("/")) == UPLOAD_ROUTE
-        limit = self.upload_limit if upload else self.body_limit
-        setting = "PAINTFARM_BATCH_MAX_UPLOAD_BYTES" if upload else "PAINTFARM_MAX_BODY_BYTES"
-        length = dict(scope["headers"]).get(b"content-length")
+        route = (scope["method"], scope["path"].rstrip("/"))
+        headers = dict(scope["headers"])
+        if route == UPLOAD_ROUTE:
+            limit, setting = self.upload_limit, "PAINTFARM_BATCH_MAX_UPLOAD_BYTES"
+        elif route == JOB_FILES_ROUTE and headers.get(b"content-type", b"").lower().startswith(
+                b"multipart/form-data"):
+            limit, setting = self.job_files_limit, "PAINTFARM_JOB_MAX_UPLOAD_BYTES"
+        else:
+            limit, setting = self.body_limit, "PAINTFARM_MAX_BODY_BYTES"
+        length = headers.get(b"content-length")
         if length is not None and length.isdigit() and int(length) > limit:
             return await self._reject(receive, send, f"{int(length)} bytes", int(length),
                                       limit=limit, setting=setting)

@@ -202,13 +202,15 @@ def openapi_components(settings: Settings) -> dict:
     return {"Scene": schema, **defs}
 
 
-def parse_request_scene(data: dict) -> Scene:
+def parse_request_scene(data: dict, base_dir: Path | None = None) -> Scene:
     """A scene from a request, held to its schema's types: pydantic's lax mode would take
     "64" or true for an integer, which the schema (and so every client generated from it)
     rejects. Validated as JSON in strict mode, where enum names and [x, y, z] arrays are
-    still what they are in a file."""
+    still what they are in a file. base_dir: where the files of a scene posted with its files
+    are (None: a scene posted as JSON, which may bring none)."""
     try:  # NaN and Infinity pass through json.dumps so that the tracer names their field
-        return Scene.model_validate_json(json.dumps(data), strict=True)
+        return Scene.model_validate_json(json.dumps(data), strict=True,
+                                         context={"base_dir": base_dir})
     except ValidationError as err:
         raise SceneError(format_errors(err)) from None
 

@@ -53,6 +53,9 @@ class JobSummary(BaseModel):
 class JobView(JobSummary):
     """A job with its convergence curve (GET /jobs/{id}, the POST answer, the SSE events)."""
     convergence: list[ConvergencePoint]
+    files: dict[str, str] = Field(description="the files the scene came with (a multipart POST "
+                                  "or a batch submission), by their path in the scene's folder: "
+                                  "each one's SHA-256; empty for a scene posted as JSON")
 
 
 def _fields(job: Job) -> dict:
@@ -95,4 +98,5 @@ def job_summary(job: Job) -> JobSummary:
 
 
 def job_view(job: Job) -> JobView:
-    return JobView(**_fields(job), convergence=list(job.record.convergence))
+    return JobView(**_fields(job), convergence=list(job.record.convergence),
+                   files=dict(job.record.scene_files))

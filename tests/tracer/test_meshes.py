@@ -71,8 +71,8 @@ def test_degenerate_triangles_are_dropped_with_a_warning():
     ({"type": "triangle", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "material": "nope"},
      "objects[1].material: unknown material"),
     ({"type": "mesh", "file": "model.obj", "material": WHITE},
-     "objects[1].file: mesh files are only allowed in scene files and batch submissions; "
-     "use inline vertices/faces"),
+     "objects[1].file: mesh files are only allowed in scene files, batch submissions and jobs "
+     "posted with their files (multipart); or use inline vertices/faces"),
 ])
 def test_bad_inline_meshes_name_their_field(obj, field):
     assert any(e.startswith(field) for e in errors(obj)), errors(obj)

@@ -164,7 +164,7 @@ def test_image_files_decode_and_obey_the_rules(tmp_path, monkeypatch):
         with pytest.raises(SceneError) as err:
             _material_scene({"texture": "image", "file": name}, tmp_path)
         assert err.value.errors[0].startswith("materials.t.albedo.file: " + message), err.value.errors
-    with pytest.raises(SceneError, match="only allowed in scene files and batch submissions"):
+    with pytest.raises(SceneError, match="only allowed in scene files, batch submissions and jobs posted"):
         _material_scene({"texture": "image", "file": "g.png"}, None)
     monkeypatch.setenv("PAINTFARM_MAX_TEXELS", "3")
     with pytest.raises(SceneError, match=r"4 texels, more than the limit of 3 .*PAINTFARM_MAX_TEXELS"):

@@ -1,9 +1,14 @@
-"""/jobs: create, list, inspect, cancel, delete, progress events, convergence downloads."""
+"""/jobs: create, list, inspect, cancel, delete, progress events, convergence downloads.
+
+A scene posted with its files (multipart POST /jobs) enters through
+service.api.routes.job_upload and joins the JSON route at admit()."""
 from __future__ import annotations
 
 import asyncio
 import csv
 import io
+import uuid
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Response
@@ -21,7 +26,8 @@ from service.api.media import CSVResponse, EventStreamResponse, JSONBytes
 from service.api.pagination import PAGE_HEADERS, PageDep
 from service.jobs.records import ConvergencePoint
 from service.api.scene_schema import parse_request_scene
-from service.api.schemas import JobCreate, JobSummary, JobView
+from service.api.schemas import JobCreate, JobOptions, JobSummary, JobView
+from service.jobs import job_files
 from service.jobs.views import job_summary, job_view
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], dependencies=[Depends(get_caller)],
@@ -56,32 +62,70 @@ def _json(model) -> JSONBytes:
     return JSONBytes(model.model_dump_json())
 
 
-@router.post("", status_code=202, response_model=JobView,
-             responses={202: {"headers": {"Location": {"description": "the job's URL",
-                                                       "schema": {"type": "string"}}}},
-                        **error_responses(413, 422)})
-def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller: CallerDep):
-    """Submit a scene. Answers at once with the queued job; watch it at Location."""
-    try:
-        scene = parse_request_scene(body.scene)
-    except SceneError as err:
-        raise ApiError(422, *scene_errors(err)) from None
+def multipart_schema() -> dict:
+    """The multipart body of POST /jobs (service.api.routes.job_upload takes it): the scene with
+    its files, or a zip of its folder, and the JSON body's options as form fields."""
+    props = {
+        "scene": {"type": "string", "contentMediaType": "application/json",
+                  "description": "the scene JSON (a text field or a file part), with its files "
+                                 "as `files` parts; leave it out when sending `archive`"},
+        "files": {"type": "array", "items": {"type": "string", "format": "binary"},
+                  "description": "one part per file the scene references; each part's filename "
+                                 "is the relative path the scene uses (textures/wood.png)"},
+        "archive": {"type": "string", "format": "binary",
+                    "description": "a zip of the scene's folder: scene.json at its root or in "
+                                   "its one top-level folder, with the files it references"},
+    }
+    for name, prop in JobOptions.model_json_schema()["properties"].items():
+        props[name] = {k: v for k, v in prop.items() if k != "title"}
+    return {"type": "object", "properties": props, "additionalProperties": False}
+
+
+def admit(options: JobOptions, scene, manager, settings, caller: Caller, *,
+          files: Path | None = None, warnings: tuple[str, ...] = ()):
+    """Check a validated scene against the service's limits and the caller's quotas, then queue
+    its job; files: the staged folder of the scene's files, kept with the job."""
     over = scene_limits(scene, settings)
-    if body.tile_size is not None and body.tile_size > settings.max_tile_size:
-        over.append(f"tile_size: {body.tile_size} exceeds the limit of {settings.max_tile_size}")
+    if options.tile_size is not None and options.tile_size > settings.max_tile_size:
+        over.append(f"tile_size: {options.tile_size} exceeds the limit of {settings.max_tile_size}")
     if over:
         raise ApiError(422, *over)
-    warnings = list(compile_scene(scene).warnings)
+    warnings = [*compile_scene(scene).warnings, *warnings]
     r = scene.render
     with quotas.ADMISSION:
         quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
-        job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
-                             body.target_error, warnings, owner=caller.name,
-                             adaptive=body.adaptive)
+        job_id = scene_dir = None
+        if files is not None:  # the job's own id names the folder its files are kept in
+            job_id = uuid.uuid4().hex[:16]
+            scene_dir = str(job_files.keep(files, manager.store.job_dir(job_id)))
+        job = manager.create(scene, options.name, options.priority, options.tile_size,
+                             options.time_limit_s, options.target_error, warnings,
+                             owner=caller.name, adaptive=options.adaptive, job_id=job_id,
+                             scene_dir=scene_dir)
     response = _json(job_view(job))
     response.status_code = 202
     response.headers["Location"] = f"/jobs/{job.id}"
     return response
+
+
+@router.post("", status_code=202, response_model=JobView,
+             openapi_extra={"requestBody": {"content": {
+                 "multipart/form-data": {"schema": multipart_schema()}}}},
+             responses={202: {"headers": {"Location": {"description": "the job's URL",
+                                                       "schema": {"type": "string"}}}},
+                        **error_responses(413, 422)})
+def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller: CallerDep):
+    """Submit a scene. Answers at once with the queued job; watch it at Location.
+
+    As JSON: the scene inline (files it references are refused: a JSON body brings none). As
+    multipart/form-data: the scene with its files (`scene` and one `files` part per file,
+    named by the path the scene uses), or `archive`, a zip of the scene's folder; the options
+    are form fields. The files are kept with the job (see `files` in the answer)."""
+    try:
+        scene = parse_request_scene(body.scene)
+    except SceneError as err:
+        raise ApiError(422, *scene_errors(err)) from None
+    return admit(body, scene, manager, settings, caller)
 
 
 @router.get("", response_model=list[JobSummary],
