@@ -188,7 +188,16 @@ def test_hostile_uploads_get_the_field_and_the_rule(capped, tmp_path):
         assert r.status_code == 413 and "PAINTFARM_JOB_MAX_UPLOAD_BYTES" in r.json()["errors"][0]
         _refused(parts(("../wood.png", wood)), 422, f"files[../wood.png]: {dots}")
         _refused(parts(("/etc/wood.png", wood)), 422, "files[/etc/wood.png]: absolute path refused")
-        _refused(parts(("wood\x00.png", wood)), 422, "files[wood\x00.png]: path contains a NUL byte")
+        # (httpx would send the NUL as %00: the body is written by hand.)
+        boundary = "nulnulnul"
+        raw = b"".join(
+            f'--{boundary}\r\nContent-Disposition: form-data; name="{n}"; filename="'.encode()
+            + f.encode() + b'"\r\n\r\n' + d + b"\r\n"
+            for n, f, d in [("scene", "scene.json", scene), ("files", "wood\x00.png", wood)]
+        ) + f"--{boundary}--\r\n".encode()
+        _refused(c.post("/jobs", content=raw, headers={
+            "content-type": f"multipart/form-data; boundary={boundary}"}), 422,
+            "files[wood\x00.png]: path contains a NUL byte")
         # Another job's folder: out of reach by name, and a path inside this job that happens
         # to say the other's id stays inside this job.
         _refused(parts((f"../{other}/film.npz", b"x")), 422, f"files[../{other}/film.npz]: {dots}")
