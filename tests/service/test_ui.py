@@ -314,3 +314,38 @@ def test_pages_with_tokens(make_server, browser):
         expect(page.locator("#token-form")).to_be_visible()
         context.close()
         assert errors == []
+
+
+def test_submit_a_folder_and_a_zip_with_their_files(server, page, tmp_path):
+    """A textured scene (an OBJ with vt, a PNG on it and on a plane) picked as a folder, then
+    as a zip, goes up as multipart and renders; the job keeps the files it came with."""
+    from tests.service.test_job_files import NORA, folder_zip, sha, textured_folder
+    folder = textured_folder(tmp_path / "nora", size=16, spp=2)
+    page.goto("/ui/submit")
+    page.set_input_files("#folder", str(folder))
+    expect(page.locator("#files")).to_contain_text("wood.png")
+    expect(page.locator("#files")).to_contain_text("crate.obj")
+    assert json.loads(page.input_value("#scene"))["objects"][9]["file"] == "crate.obj"
+    page.fill("#name", "ui folder")
+    page.fill("#spp", "3")
+    page.click("#submit")
+    page.wait_for_url("**/ui/jobs/*")
+    expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+    with server.client() as c:
+        job = c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
+    assert job["name"] == "ui folder" and job["progress"]["spp_target"] == 3
+    assert job["files"]["wood.png"] == sha((NORA / "wood.png").read_bytes())
+
+    (tmp_path / "nora.zip").write_bytes(folder_zip(folder))
+    page.goto("/ui/submit")
+    page.fill("#spp", "")
+    page.set_input_files("#archive", str(tmp_path / "nora.zip"))
+    expect(page.locator("#files")).to_contain_text("nora.zip")
+    page.fill("#name", "ui zip")
+    page.click("#submit")
+    page.wait_for_url("**/ui/jobs/*")
+    expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+    with server.client() as c:
+        job = c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
+    assert job["name"] == "ui zip" and job["progress"]["spp_target"] == 2
+    assert set(job["files"]) == {"scene.json", "wood.png", "crate.obj"}
