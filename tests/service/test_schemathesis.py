@@ -10,10 +10,16 @@ Not applied, and why:
     defined in `materials`, the camera's `up` must not be parallel to the view, a plane's normal
     must be non-zero, width x height must stay under the pixel limit, a cursor must be one the
     service gave out. The schema states each of these in its descriptions.
+  - POST /jobs as multipart: generated text is almost never a scene, and generated files are
+    never a zip of a scene's folder, so nearly every multipart example is refused (422, naming
+    the field); the schema's example (a scene without files) is the accepted one, and the
+    run's HAR shows both bodies were sent. What the file rules refuse (zip slip, bombs, caps)
+    is tested with real uploads in test_job_files.
   - GET /jobs/{id}/events is left out of the run: a stream lasts as long as its job, and these
     jobs never start. GET /events (every job's changes) lasts as long as the client listens. test_contract checks its events against the declared schema on a job
     that finishes.
 """
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -43,11 +49,21 @@ def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
         [str(SCHEMATHESIS), "run", f"{server.url}/openapi.json", "--checks", "all",
          "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events", "--exclude-path", "/events",
          *auth, "-n", str(EXAMPLES), "--seed", str(SEED),
-         "-w", "1", "--request-timeout", "30", "--no-color"],
+         "-w", "1", "--request-timeout", "30", "--no-color",
+         "--report", "har", "--report-har-path", str(tmp_path / "run.har")],
         capture_output=True, text=True, timeout=400, cwd=tmp_path)  # its .schemathesis cache
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-6000:]
     assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
+    # Both bodies of POST /jobs were sent, and each was accepted at least once: JSON and
+    # multipart (a scene with its files; the accepted one is the schema's example).
+    sent = [(e["request"], e["response"]["status"])
+            for e in json.loads((tmp_path / "run.har").read_text())["log"]["entries"]
+            if e["request"]["method"] == "POST" and e["request"]["url"].endswith("/jobs")]
+    kinds = {(next((h["value"].split(";")[0] for h in r["headers"]
+                    if h["name"].lower() == "content-type"), None), status) for r, status in sent}
+    assert {("application/json", 202), ("multipart/form-data", 202),
+            ("multipart/form-data", 422)} <= kinds, kinds
 
 
 def test_openapi_declares_security_only_when_tokens_are_on(make_server):

@@ -37,6 +37,8 @@ from service.jobs.uploads import Caps, UploadRefused
 
 #: Form fields that are options; every other field but scene, files and archive is an error.
 FORM_OPTIONS = tuple(JobOptions.model_fields)
+#: Options that may be null (JSON's null, "null" in a form field).
+NULLABLE = tuple(k for k, f in JobOptions.model_fields.items() if f.default is None)
 #: The parts that carry the scene and its files.
 FILE_FIELDS = ("scene", "files", "archive")
 
@@ -95,9 +97,10 @@ async def create_job_with_files(request: Request, manager: Manager, settings: Se
         strays = [k for k, v in values.items() if not isinstance(v, str)]
         if strays:
             raise ApiError(422, *[f"{k}: must be a form field, not a file" for k in strays])
-        try:
-            options = JobOptions.model_validate({k: v for k, v in values.items() if v != ""},
-                                                strict=False)
+        try:  # an empty field is left out; "null" is JSON's null where an option may be null
+            options = JobOptions.model_validate(
+                {k: v for k, v in values.items() if v != "" and not (v == "null" and k in NULLABLE)},
+                strict=False)
         except ValidationError as err:
             raise ApiError(422, *validation_lines(err.errors())) from None
         scene = form.getlist("scene")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
+import json
 import uuid
 from pathlib import Path
 from typing import Annotated, Any
@@ -81,6 +82,13 @@ def multipart_schema() -> dict:
     return {"type": "object", "properties": props, "additionalProperties": False}
 
 
+#: The multipart body's example: a scene that brings no files (a one-sphere furnace).
+MULTIPART_EXAMPLE = {"scene": json.dumps({
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1,
+                 "material": {"type": "diffuse", "albedo": 0.5, "emission": 1}}],
+    "render": {"width": 8, "height": 8, "spp": 1}}), "name": "example"}
+
+
 def admit(options: JobOptions, scene, manager, settings, caller: Caller, *,
           files: Path | None = None, warnings: tuple[str, ...] = ()):
     """Check a validated scene against the service's limits and the caller's quotas, then queue
@@ -110,7 +118,8 @@ def admit(options: JobOptions, scene, manager, settings, caller: Caller, *,
 
 @router.post("", status_code=202, response_model=JobView,
              openapi_extra={"requestBody": {"content": {
-                 "multipart/form-data": {"schema": multipart_schema()}}}},
+                 "multipart/form-data": {"schema": multipart_schema(),
+                                         "example": MULTIPART_EXAMPLE}}}},
              responses={202: {"headers": {"Location": {"description": "the job's URL",
                                                        "schema": {"type": "string"}}}},
                         **error_responses(413, 422)})
