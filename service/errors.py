@@ -39,7 +39,8 @@ DESCRIPTIONS = {
     404: "No such job or batch (or it belongs to someone else)",
     405: "The path does not have this method (the Allow header lists those it has)",
     409: "The job or batch is not in a state that allows this",
-    413: "The body exceeds the limit (setting PAINTFARM_MAX_BODY_BYTES; for a batch upload "
+    413: "The body, or a file it brings, exceeds a limit (setting PAINTFARM_MAX_BODY_BYTES; for "
+         "a job with its files PAINTFARM_JOB_MAX_UPLOAD_BYTES and the file caps; for a batch upload "
          "PAINTFARM_BATCH_MAX_UPLOAD_BYTES)",
     422: "Invalid input: each error names the field and the rule",
     429: "Over a quota or the rate limit: the error names it, Retry-After says when to retry",

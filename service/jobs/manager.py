@@ -130,6 +130,12 @@ class JobManager:
                      else Scene.model_validate(record.scene))
         except Exception as err:
             scene, scene_error = Scene(), f"cannot restore the job's scene: {err}"
+        if scene_error is None and record.status in ACTIVE:
+            # A job that renders on must read the bytes it was made with (its uploaded or
+            # submitted files): a changed file would change the image half-way.
+            changed = recovery.scene_files_problem(record)
+            if changed:
+                scene_error = f"cannot restore the job's scene: {changed}"
         job = Job(record, scene)
         if record.status in ACTIVE:
             record.status = JobStatus.queued

@@ -234,6 +234,7 @@ def test_hostile_uploads_get_the_field_and_the_rule(capped, tmp_path):
         assert list((capped.data_dir / "uploads").iterdir()) == []
 
 
+@pytest.mark.slow  # two renders at 256 spp and three starts of the service: about a minute
 def test_restart_mid_job_resumes_with_the_same_bytes(tmp_path):
     folder = textured_folder(tmp_path / "nora", size=32, spp=256)
     expected = cli_render(folder, tmp_path / "cli.exr")
@@ -242,13 +243,21 @@ def test_restart_mid_job_resumes_with_the_same_bytes(tmp_path):
     try:
         with server.client() as c:
             job_id = post_zip(c, folder_zip(folder)).json()["id"]
+            # A second job whose mesh file is changed on disk while the service is down (a
+            # comment only: it still loads, but it is not the file the job was made with).
+            changed = post_files(c, folder, priority="-5").json()["id"]
             at_kill = wait_job(c, job_id, check=lambda j: j["progress"]["passes_done"] >= 2)
         server.kill9()
         assert at_kill["status"] == "running", at_kill
         files = tmp_path / "data" / "jobs" / job_id / "files"
         assert (files / "wood.png").read_bytes() == (NORA / "wood.png").read_bytes()
+        with open(tmp_path / "data" / "jobs" / changed / "files" / "crate.obj", "a") as f:
+            f.write("# edited\n")
         server.start()
         with server.client() as c:
+            bad = wait_job(c, changed)
+            assert bad["status"] == "failed" and "crate.obj" in bad["error"] and \
+                "damaged" in bad["error"], bad
             job = wait_job(c, job_id)
             assert job["status"] == "done", job
             assert np.array_equal(image(c, job_id, tmp_path), expected)
