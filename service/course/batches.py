@@ -41,6 +41,8 @@ from service.jobs.limits import scene_errors, scene_limits
 from service.course.report import SubmissionRow
 from service.jobs.store import Store
 from service.course.submissions import BatchInputError, Submission, read_submissions
+from service.jobs.job_files import scene_data
+from service.jobs.uploads import UploadRefused
 
 log = logging.getLogger("paintfarm")
 from service.jobs.views import job_view
@@ -216,23 +218,10 @@ def prepare(sub: Submission, options: BatchOptions, settings: Settings) -> Prepa
     errors: every error as "field: rule", as /jobs reports them."""
     if sub.errors or sub.scene_file is None:
         return Prepared(None, sub.errors or ["submission: no scene file"], [], [])
-    raw = sub.scene_file.read_bytes()
-    if not raw.strip():
-        return Prepared(None, ["scene: the scene file is empty"], [], [])
     try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        return Prepared(None, [f"scene: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
-                               f"{err.start})"], [], [])
-    try:
-        # NaN and Infinity are read as numbers so that validation names their field, as /jobs
-        # does ("scene.objects[2].radius: must be a finite number"), not just the token.
-        data = json.loads(text)
-    except json.JSONDecodeError as err:
-        return Prepared(None, [f"scene: not valid JSON (line {err.lineno} column {err.colno}: "
-                               f"{err.msg})"], [], [])
-    if not isinstance(data, dict):
-        return Prepared(None, [f"scene: must be a JSON object, not {type(data).__name__}"], [], [])
+        data = scene_data(sub.scene_file.read_bytes())
+    except UploadRefused as err:
+        return Prepared(None, err.errors, [], [])
     base = sub.scene_file.parent
     try:
         scene = parse_scene(data, base_dir=base)

@@ -8,6 +8,7 @@ import asyncio
 import csv
 import io
 import json
+import shutil
 import uuid
 from pathlib import Path
 from typing import Annotated, Any
@@ -100,16 +101,22 @@ def admit(options: JobOptions, scene, manager, settings, caller: Caller, *,
         raise ApiError(422, *over)
     warnings = [*compile_scene(scene).warnings, *warnings]
     r = scene.render
-    with quotas.ADMISSION:
-        quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
-        job_id = scene_dir = None
-        if files is not None:  # the job's own id names the folder its files are kept in
-            job_id = uuid.uuid4().hex[:16]
-            scene_dir = str(job_files.keep(files, manager.store.job_dir(job_id)))
-        job = manager.create(scene, options.name, options.priority, options.tile_size,
-                             options.time_limit_s, options.target_error, warnings,
-                             owner=caller.name, adaptive=options.adaptive, job_id=job_id,
-                             scene_dir=scene_dir)
+    job_id = scene_dir = None
+    if files is not None:  # the job's own id names the folder its files are kept in; they are
+        # on disk (fsynced) before the job exists, outside the admission lock
+        job_id = uuid.uuid4().hex[:16]
+        scene_dir = str(job_files.keep(files, manager.store.job_dir(job_id)))
+    try:
+        with quotas.ADMISSION:
+            quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
+            job = manager.create(scene, options.name, options.priority, options.tile_size,
+                                 options.time_limit_s, options.target_error, warnings,
+                                 owner=caller.name, adaptive=options.adaptive, job_id=job_id,
+                                 scene_dir=scene_dir)
+    except BaseException:
+        if job_id is not None:  # over a quota: the files never became a job
+            shutil.rmtree(manager.store.job_dir(job_id), ignore_errors=True)
+        raise
     response = _json(job_view(job))
     response.status_code = 202
     response.headers["Location"] = f"/jobs/{job.id}"
