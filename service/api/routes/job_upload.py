@@ -122,7 +122,10 @@ async def create_job_with_files(request: Request, manager: Manager, settings: Se
         scene_raw = None
         if scene:
             scene_raw = scene[0].encode("utf-8") if isinstance(scene[0], str) \
-                else await scene[0].read()
+                else await scene[0].read(settings.max_body_bytes + 1)
+            if len(scene_raw) > settings.max_body_bytes:  # as large as a JSON body may be
+                raise ApiError(413, f"scene: larger than {settings.max_body_bytes} bytes "
+                                    "(setting PAINTFARM_MAX_BODY_BYTES)")
         return await run_in_threadpool(
             _stage_and_admit, options, scene_raw, [(f.filename or "", f.file) for f in files],
             archive[0].file if archive else None, manager, settings, caller)
