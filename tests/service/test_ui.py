@@ -335,6 +335,10 @@ def test_submit_a_folder_and_a_zip_with_their_files(server, page, tmp_path):
         job = c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
     assert job["name"] == "ui folder" and job["progress"]["spp_target"] == 3
     assert job["files"]["wood.png"] == sha((NORA / "wood.png").read_bytes())
+    # The job page lists the files it keeps, with their hashes.
+    expect(page.locator("#files-panel")).to_be_visible()
+    expect(page.locator("#files")).to_contain_text("crate.obj")
+    expect(page.locator("#files")).to_contain_text(job["files"]["wood.png"][:12])
 
     (tmp_path / "nora.zip").write_bytes(folder_zip(folder))
     page.goto("/ui/submit")

@@ -114,6 +114,10 @@ function show(view) {
   }
   $("warnings-panel").hidden = view.warnings.length === 0;
   $("warnings").replaceChildren(...view.warnings.map((w) => h("li", {}, w)));
+  const files = Object.entries(view.files || {});
+  $("files-panel").hidden = files.length === 0;
+  $("files").replaceChildren(...files.map(([path, sha]) => h("li", {}, h("code", {}, path), " ",
+    h("span.muted", { title: sha }, sha.slice(0, 12) + "…"))));
 
   if (p.passes_done !== shownPasses) { shownPasses = p.passes_done; loadImage(); }
   if (p.passes_done !== plottedPasses) { plottedPasses = p.passes_done; loadConvergenceSoon(); }
