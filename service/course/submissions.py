@@ -25,7 +25,7 @@ import shutil
 import unicodedata
 import zipfile
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from service.config import Settings
 from service.course.report import student_dirname
