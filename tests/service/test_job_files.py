@@ -221,6 +221,8 @@ def test_hostile_uploads_get_the_field_and_the_rule(capped, tmp_path):
                  422, "spp: unknown field")
         r = c.post("/jobs", files={"archive": ("a.zip", zip_of(good))}, data={"priority": "high"})
         assert r.status_code == 422 and r.json()["detail"][0]["field"] == "priority", r.text
+        _refused(c.post("/jobs", files={"archive": ("a.zip", zip_of(good))},
+                        data={"priority": ["1", "2"]}), 422, "priority: sent more than once")
         _refused(c.post("/jobs", files=[("scene", ("s.json", scene)), ("archive", ("a.zip", b""))]),
                  422, "archive: give either the scene with its files or one archive, not both")
         _refused(c.post("/jobs", files={"files": ("wood.png", wood)}), 422,

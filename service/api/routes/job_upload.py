@@ -93,6 +93,10 @@ async def create_job_with_files(request: Request, manager: Manager, settings: Se
         unknown = sorted({k for k in form.keys() if k not in FORM_OPTIONS + FILE_FIELDS})
         if unknown:
             raise ApiError(422, *[f"{k}: unknown field" for k in unknown])
+        sent = [k for k, _ in form.multi_items() if k in FORM_OPTIONS]
+        twice = sorted({k for k in sent if sent.count(k) > 1})
+        if twice:
+            raise ApiError(422, *[f"{k}: sent more than once" for k in twice])
         values = {k: v for k, v in form.multi_items() if k in FORM_OPTIONS}
         strays = [k for k, v in values.items() if not isinstance(v, str)]
         if strays:
