@@ -8,6 +8,7 @@ import os
 import platform
 import sys
 import time
+from pathlib import Path
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -163,17 +164,28 @@ def cmd_submit(args) -> None:
 
     from tracer import SceneError, inline_meshes, load_scene
 
+    from service.jobs.job_files import referenced
+
     try:
-        scene = inline_meshes(load_scene(args.scene))  # the service takes inline meshes only
+        loaded = load_scene(args.scene)
     except SceneError as err:
         sys.exit("invalid scene:\n  " + "\n  ".join(err.errors))
-    body = {"scene": scene}
-    for key in ("priority", "time_limit_s", "target_error", "name", "tile_size", "adaptive"):
-        if getattr(args, key) is not None:
-            body[key] = getattr(args, key)
+    options = {key: getattr(args, key) for key in ("priority", "time_limit_s", "target_error",
+                                                    "name", "tile_size", "adaptive")
+               if getattr(args, key) is not None}
+    path = Path(args.scene) if args.scene else None
+    names = sorted(referenced(loaded)) if path is not None and path.is_file() else []
     headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
     with httpx.Client(base_url=args.server, timeout=30, headers=headers) as client:
-        r = client.post("/jobs", json=body)
+        if names:  # a scene with files (meshes, images, a sky): it goes up with them, multipart
+            folder = path.resolve().parent
+            parts = [("scene", (path.name, path.read_bytes(), "application/json"))]
+            parts += [("files", (n, (folder / n).read_bytes(), "application/octet-stream"))
+                      for n in names]
+            r = client.post("/jobs", files=parts, data={k: json.dumps(v) if isinstance(v, bool)
+                                                         else str(v) for k, v in options.items()})
+        else:  # a built-in scene: its meshes inline, as JSON
+            r = client.post("/jobs", json={"scene": inline_meshes(loaded), **options})
         if r.status_code != 202:
             sys.exit(f"rejected ({r.status_code}):\n  " + "\n  ".join(r.json().get("errors", [r.text])))
         job = r.json()

@@ -54,3 +54,15 @@ def test_submit_waits_and_fetches(server, tmp_path):
                     "--quiet").stdout
     assert "done (spp)" in out
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_submit_sends_a_textured_scene_with_its_files(server, tmp_path):
+    """A scene whose OBJ and PNG are files goes up with them (multipart) and renders the bits
+    `paintfarm render` gives for the same folder."""
+    from tests.service.test_job_files import cli_render, textured_folder
+    folder = textured_folder(tmp_path / "nora", size=16, spp=2)
+    expected = cli_render(folder, tmp_path / "cli.exr")
+    out = paintfarm("submit", str(folder / "scene.json"), "--server", server.url, "--quiet",
+                    "--priority", "2", "--no-adaptive", "-o", str(tmp_path / "s.exr")).stdout
+    assert "done (spp)" in out, out
+    assert np.array_equal(read_image(tmp_path / "s.exr"), expected)
