@@ -6,13 +6,13 @@ n is the normal on the side the ray arrives from; wo points back along the arriv
 eta_rel = n(other side) / n(arriving side) (dielectrics only); spec tints the result.
 """
 from .. import codes
-from ..jit import kernel
+from ..jit import shared_kernel
 from ..vec import dot, from_local, mul, orthonormal_basis
 from .conductor import conductor_eval, conductor_sample
 from .dielectric import dielectric_eval, dielectric_sample
 
 
-@kernel
+@shared_kernel
 def glossy_eval(kind, alpha, eta_rel, eta, k, spec, n, wo, wi):
     """(f |cos wi| per channel, pdf of glossy_sample) for world directions wo, wi."""
     u, v = orthonormal_basis(n)
@@ -25,7 +25,7 @@ def glossy_eval(kind, alpha, eta_rel, eta, k, spec, n, wo, wi):
     return mul((g, g, g), spec), pdf
 
 
-@kernel
+@shared_kernel
 def glossy_sample(kind, alpha, eta_rel, eta, k, spec, n, wo, u1, u2, u_choice):
     """(wi, weight = f |cos wi| / pdf per channel, pdf, refracted) in world space."""
     u, v = orthonormal_basis(n)
