@@ -2,6 +2,14 @@
 the local frame about the normal, and dispatch on the material kind. Arguments are numbers
 and tuples only (no arrays), so calling these adds no reference counting to the path loop.
 
+Both are called, not inlined (``jit.shared_kernel``): compiled once, kept on disk and shared by
+every kernel variant, where inlined they were copied into each of their five call sites of
+every variant with conductors or rough glass. The kernel of ../shared/scenes/materials.json
+compiled in 60.0 s of CPU inlined and 31.2 s called, and traced 1.05x the samples/s
+(bench/compile_time.py, bench/kernel_ab.py; docs/performance.md). Called, the last multiply
+of a result can no longer fuse with the caller's add, so images of these materials differ
+from the inlined kernels' in the last bits (no stored image depended on them).
+
 n is the normal on the side the ray arrives from; wo points back along the arriving ray;
 eta_rel = n(other side) / n(arriving side) (dielectrics only); spec tints the result.
 """
