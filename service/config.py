@@ -112,6 +112,11 @@ class Settings(BaseModel):
         return cls(**values)
 
 
+# --- The request path (fixed sizes, not settings) ----------------------------------------------
+#: Scenes whose compile warnings are remembered by the digest of their JSON
+#: (service/jobs/scene_warnings.py): a scene sent again is not compiled again for them.
+SCENE_WARNINGS_CACHE = 256
+
 # --- Batch reports and grading (fixed presentation and metric choices, not settings) -----------
 #: PSNR of two identical display images is infinite, which JSON cannot hold: they report this
 #: instead. It lies above any finite PSNR of 8-bit images (one code off in one channel of a

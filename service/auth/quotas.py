@@ -18,9 +18,6 @@ from service.jobs.manager import eta_seconds
 from service.jobs.records import ACTIVE
 
 DAY_S = 24 * 3600.0
-#: Held from a new job's quota check to its creation, so two requests cannot both take the
-#: last free slot.
-ADMISSION = threading.Lock()
 #: Retry-After when a count quota is full and no running job predicts when it frees a slot.
 DEFAULT_RETRY_S = 10
 #: The names a token's own limits may use (`paintfarm token add --max-active-jobs ...`).

@@ -32,6 +32,7 @@ from service.jobs.changes import ChangeFeed
 from service.jobs.records import ACTIVE, FINISHED, JobRecord, JobStatus, StopReason
 from service.jobs import recovery
 from service.jobs.runner import JobRunner, eta_seconds
+from service.jobs.scene_warnings import SceneWarnings
 from service.jobs.store import Store
 
 log = logging.getLogger("paintfarm")
@@ -67,6 +68,12 @@ class Job:
     updated: threading.Condition = field(default_factory=threading.Condition)
     #: (event loop, future) of async watchers (event streams), woken at the next change.
     waiters: list = field(default_factory=list)
+    #: Whether a compile of the scene has put its warnings into the record
+    #: (service.jobs.scene_warnings).
+    warnings_checked: bool = False
+    #: False from the moment a new job is counted (quotas see it) until its record is committed:
+    #: the dispatcher starts only committed jobs.
+    admitted: bool = True
 
     @property
     def id(self) -> str:
@@ -88,6 +95,10 @@ class JobManager:
         self.store = store
         self._jobs: dict[str, Job] = {}
         self._lock = threading.Lock()
+        #: Held from a new job's admission check (quotas) to its entry in the job table, so two
+        #: requests cannot both take a caller's last free slot. Not held while the record
+        #: commits: commits of jobs that arrive together are grouped (service.jobs.store).
+        self._admission = threading.Lock()
         self._wake = threading.Event()
         self._stopping = threading.Event()
         self._threads: dict[str, threading.Thread] = {}
@@ -96,6 +107,8 @@ class JobManager:
         self.feed = ChangeFeed()
         #: Renders a started job to its end (service.jobs.runner).
         self._runner = JobRunner(self)
+        #: Compiles new jobs' scenes for their warnings, off the request path.
+        self.scene_warnings = SceneWarnings(self)
         #: Compiles each new feature set's kernel in a process of its own, all at once.
         self.compiler = KernelCompiler(nice=settings.worker_nice)
         for record in store.load_all():
@@ -153,17 +166,18 @@ class JobManager:
 
     # --- API ------------------------------------------------------------------------------------
     def create(self, scene: Scene, name: str | None, priority: int, tile_size: int | None,
-               time_limit_s: float | None, target_error: float | None, warnings: list[str], *,
-               owner: str | None = None, job_id: str | None = None,
-               scene_dir: str | None = None, adaptive: bool | None = None) -> Job:
-        """Queue a job. job_id: a caller-chosen id (batches derive theirs from the batch and the
-        student, so a restart never renders a submission twice); an existing id returns that
-        job. scene_dir: the folder the scene's files resolve in, kept so a restart can reload.
-        adaptive: adaptive sampling on or off; None: on with a time limit or a target error."""
-        if job_id is not None:
-            with self._lock:
-                if job_id in self._jobs:
-                    return self._jobs[job_id]
+               time_limit_s: float | None, target_error: float | None,
+               warnings: list[str] | None, *, owner: str | None = None,
+               job_id: str | None = None, scene_dir: str | None = None,
+               adaptive: bool | None = None, admit=None) -> Job:
+        """Queue a job, durably: it returns once the record is committed. job_id: a
+        caller-chosen id (batches derive theirs from the batch and the student, so a restart
+        never renders a submission twice); an existing id returns that job. warnings: the
+        compile's warnings when the caller compiled the scene already; None: found off the
+        request path (service.jobs.scene_warnings). scene_dir: the folder the scene's files
+        resolve in, kept so a restart can reload. adaptive: adaptive sampling on or off; None:
+        on with a time limit or a target error. admit: called (atomically with counting the new
+        job) to refuse it by raising, e.g. a quota check that lists the manager's jobs."""
         spp = scene.render.spp
         now = _now()
         record = JobRecord(
@@ -171,16 +185,41 @@ class JobManager:
             priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
             target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self.pass_schedule(spp)),
-            warnings=warnings, scene_dir=scene_dir,
+            warnings=warnings or [], scene_dir=scene_dir,
             scene_files=recovery.scene_checksums(scene_dir) if scene_dir else {})
-        job_id = record.id
-        job = Job(record, scene)
-        with self._lock:
-            self._jobs[job_id] = job
-        self.store.save(record)
+        job = Job(record, scene, warnings_checked=warnings is not None, admitted=False)
+        with self._admission:
+            if job_id is not None:
+                with self._lock:
+                    if job_id in self._jobs:
+                        return self._jobs[job_id]
+            if admit is not None:
+                admit()
+            with self._lock:
+                self._jobs[record.id] = job
+        try:
+            self.store.save(record)
+        except BaseException:
+            with self._lock:
+                self._jobs.pop(record.id, None)
+            raise
+        job.admitted = True
+        if not job.warnings_checked:
+            self.scene_warnings.submit(job)
         self._wake.set()
         self._bump()
         return job
+
+    def add_warnings(self, job: Job, warnings, announce: bool = True) -> None:
+        """Put a compile's warnings into the job's record (those not there yet); announce:
+        save and tell watchers when any was new."""
+        with job.lock:
+            job.warnings_checked = True
+            new = [w for w in warnings if w not in job.record.warnings]
+            if new:
+                job.record.warnings = [*job.record.warnings, *new]
+        if new and announce:
+            self.notify(job, persist=True)
 
     def get(self, job_id: str) -> Job:
         try:
@@ -280,6 +319,7 @@ class JobManager:
                                        else deadline_s)
         self._stopping.set()
         self._wake.set()
+        self.scene_warnings.stop()
         running = [job for job in self.list() if job.status == JobStatus.running]
         for job in running:
             job.cancel.set()
@@ -309,7 +349,8 @@ class JobManager:
                 free = self.settings.max_running_jobs - len(self._threads)
                 if free <= 0:
                     continue  # every POST wakes us: sort a long queue only when a slot is free
-                queued = sorted((j for j in self._jobs.values() if j.status == JobStatus.queued),
+                queued = sorted((j for j in self._jobs.values()
+                                 if j.status == JobStatus.queued and j.admitted),
                                 key=lambda j: (-j.record.priority, j.record.created_at))
                 started = queued[:max(free, 0)]
                 for job in started:

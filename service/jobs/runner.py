@@ -33,6 +33,9 @@ class JobRunner:
         rec = job.record
         try:
             compiled = compile_scene(job.scene)
+            # Saved just below, with started_at: no write of its own.
+            self.manager.add_warnings(job, compiled.warnings, announce=False)
+            self.manager.scene_warnings.remember(rec.scene, compiled.warnings)
             # Compiled once in a compile process (at once with other jobs' new feature sets);
             # the workers load it from the disk cache.
             self.manager.compiler.compile(compiled)

@@ -42,11 +42,27 @@ class StoreDamaged(RuntimeError):
     """The SQLite file cannot be read: the message names it and says what to do."""
 
 
+class _Write:
+    """One statement waiting for its group commit."""
+    __slots__ = ("sql", "params", "done", "error")
+
+    def __init__(self, sql: str, params: tuple):
+        self.sql, self.params, self.done, self.error = sql, params, False, None
+
+
 class Store:
     def __init__(self, data_dir: Path):
         self.root = Path(data_dir)
         (self.root / "jobs").mkdir(parents=True, exist_ok=True)
+        #: Held while the connection is used (a commit, a read).
         self._lock = threading.Lock()
+        #: Guards the queue of writes and whether a commit is in flight; waiters sleep on it.
+        self._queue_cv = threading.Condition(threading.Lock())
+        self._queue: list[_Write] = []
+        self._committing = False
+        #: Transactions committed, and statements in them (tests read these: group commit).
+        self.commits = 0
+        self.writes = 0
         path = self.root / DB_NAME
         try:
             self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
@@ -73,13 +89,68 @@ class Store:
     def film_path(self, job_id: str) -> Path:
         return self.job_dir(job_id) / "film.npz"
 
-    def save(self, record: JobRecord) -> None:
-        text = record.model_dump_json()
+    def _write(self, sql: str, params: tuple) -> None:
+        """Run one statement durably: return once a transaction holding it is committed (group
+        commit: see the module's docstring). Raises what its commit raised."""
+        item = _Write(sql, params)
+        with self._queue_cv:
+            self._queue.append(item)
+            while not item.done and self._committing:
+                self._queue_cv.wait()
+            if item.done:  # another writer committed it with its own group
+                if item.error is not None:
+                    raise item.error
+                return
+            self._committing = True  # lead: commit everything queued, this write among it
+            group, self._queue = self._queue, []
+        try:
+            self._commit(group)
+        except BaseException as err:  # nobody in the group may think its write committed
+            for w in group:
+                w.error = w.error or err
+            raise
+        finally:
+            with self._queue_cv:
+                for w in group:
+                    w.done = True
+                self._committing = False
+                self._queue_cv.notify_all()
+        if item.error is not None:
+            raise item.error
+
+    def _commit(self, group: list[_Write]) -> None:
+        """Commit the group in one transaction; if that fails, each statement alone, so that
+        only a statement that cannot be committed fails its writer."""
         with self._lock:
-            self._db.execute(
-                "INSERT INTO jobs (id, status, created_at, record) VALUES (?, ?, ?, ?) "
-                "ON CONFLICT(id) DO UPDATE SET status = excluded.status, record = excluded.record",
-                (record.id, record.status.value, record.created_at, text))
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    for w in group:
+                        self._db.execute(w.sql, w.params)
+                    self._db.execute("COMMIT")
+                except BaseException:
+                    self._db.execute("ROLLBACK")
+                    raise
+                self.commits += 1
+                self.writes += len(group)
+                return
+            except sqlite3.Error:
+                if len(group) == 1:
+                    group[0].error = sys.exc_info()[1]
+                    return
+            for w in group:
+                try:
+                    self._db.execute(w.sql, w.params)  # autocommit: its own transaction
+                    self.commits += 1
+                    self.writes += 1
+                except sqlite3.Error as err:
+                    w.error = err
+
+    def save(self, record: JobRecord) -> None:
+        self._write(
+            "INSERT INTO jobs (id, status, created_at, record) VALUES (?, ?, ?, ?) "
+            "ON CONFLICT(id) DO UPDATE SET status = excluded.status, record = excluded.record",
+            (record.id, record.status.value, record.created_at, record.model_dump_json()))
 
     def load_all(self) -> list[JobRecord]:
         """Every readable record, oldest first; a record that cannot be read is left out (and
@@ -95,8 +166,7 @@ class Store:
         return out
 
     def delete(self, job_id: str) -> None:
-        with self._lock:
-            self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+        self._write("DELETE FROM jobs WHERE id = ?", (job_id,))
         shutil.rmtree(self.job_dir(job_id), ignore_errors=True)
 
     # --- batches: a record per batch; its submissions and outputs under batches/<id>/ ---------
@@ -104,11 +174,10 @@ class Store:
         return self.root / "batches" / batch_id
 
     def save_batch(self, batch_id: str, created_at: float, record_json: str) -> None:
-        with self._lock:
-            self._db.execute(
-                "INSERT INTO batches (id, created_at, record) VALUES (?, ?, ?) "
-                "ON CONFLICT(id) DO UPDATE SET record = excluded.record",
-                (batch_id, created_at, record_json))
+        self._write(
+            "INSERT INTO batches (id, created_at, record) VALUES (?, ?, ?) "
+            "ON CONFLICT(id) DO UPDATE SET record = excluded.record",
+            (batch_id, created_at, record_json))
 
     def load_batches(self) -> list[str]:
         with self._lock:

@@ -194,7 +194,12 @@ def test_infinite_variance_roulette_is_warned_about(server):
         "type": "diffuse", "albedo": 0.96, "emission": 1.0}}],
         "render": {"width": 8, "height": 8, "spp": 2, "russian_roulette": {"mode": "fixed"}}}
     with server.client() as c:
+        # The scene is compiled for its warnings off the request path: they reach the job's
+        # view soon after the 202.
         job = c.post("/jobs", json={"scene": furnace}).json()
-        assert any("infinite variance" in w for w in job["warnings"]), job["warnings"]
+        seen = wait_job(c, job["id"], check=lambda v: v["warnings"])
+        assert any("infinite variance" in w for w in seen["warnings"]), seen["warnings"]
+        assert len(seen["warnings"]) == len(set(seen["warnings"]))  # the runner's compile adds none again
         furnace["render"]["russian_roulette"]["mode"] = "throughput"
-        assert c.post("/jobs", json={"scene": furnace}).json()["warnings"] == []
+        calm = c.post("/jobs", json={"scene": furnace}).json()
+        assert wait_job(c, calm["id"])["warnings"] == []

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Response
 from pydantic import TypeAdapter
 
-from tracer import SceneError, compile_scene
+from tracer import SceneError
 
 from service.auth import quotas
 from service.auth.tokens import Caller, CallerDep, get_caller
@@ -71,13 +71,14 @@ def create_job(body: JobCreate, manager: Manager, settings: SettingsDep, caller:
         over.append(f"tile_size: {body.tile_size} exceeds the limit of {settings.max_tile_size}")
     if over:
         raise ApiError(422, *over)
-    warnings = list(compile_scene(scene).warnings)
     r = scene.render
-    with quotas.ADMISSION:
-        quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
-        job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
-                             body.target_error, warnings, owner=caller.name,
-                             adaptive=body.adaptive)
+    pixel_samples = r.width * r.height * r.spp
+    # Durable when it returns (group-committed with POSTs that arrive together); the scene's
+    # warnings are found off the request path (service.jobs.scene_warnings).
+    job = manager.create(scene, body.name, body.priority, body.tile_size, body.time_limit_s,
+                         body.target_error, None, owner=caller.name, adaptive=body.adaptive,
+                         admit=lambda: quotas.check_new_job(manager, caller, settings,
+                                                            pixel_samples))
     response = _json(job_view(job))
     response.status_code = 202
     response.headers["Location"] = f"/jobs/{job.id}"
