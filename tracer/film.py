@@ -155,23 +155,36 @@ def _box_mean(img: np.ndarray, size: int) -> np.ndarray:
     return total / (size * size)
 
 
-#: Paeth's 19-exchange network: after it, element 4 of 9 is their median.
-_MEDIAN9 = ((1, 2), (4, 5), (7, 8), (0, 1), (3, 4), (6, 7), (1, 2), (4, 5), (7, 8), (0, 3), (5, 8),
-            (4, 7), (3, 6), (1, 4), (2, 5), (4, 7), (4, 2), (6, 4), (4, 2))
+def _median3x3(p: np.ndarray, h: int, w: int) -> np.ndarray:
+    """3x3 median of the padded image p: sort each vertical triple once (shared by the three
+    windows that contain it), then the median of the nine is the median of (the largest of the
+    three column minima, the median of the column medians, the smallest of the column maxima)
+    (Paeth, Graphics Gems; exact: it selects one of the nine values). 18 elementwise operations
+    where a sorting network of the nine takes 38, and the service runs it after every pass."""
+    a, b, c = p[:h], p[1:h + 1], p[2:h + 2]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    mid = np.minimum(hi, c)
+    hi = np.maximum(hi, c)
+    lo, mid = np.minimum(lo, mid), np.maximum(lo, mid)  # each column: lo <= mid <= hi
+
+    def med3(x, y, z):
+        return np.maximum(np.minimum(x, y), np.minimum(np.maximum(x, y), z))
+
+    cols = slice(0, w), slice(1, w + 1), slice(2, w + 2)
+    most_lo = np.maximum(np.maximum(lo[:, cols[0]], lo[:, cols[1]]), lo[:, cols[2]])
+    least_hi = np.minimum(np.minimum(hi[:, cols[0]], hi[:, cols[1]]), hi[:, cols[2]])
+    return med3(most_lo, med3(mid[:, cols[0]], mid[:, cols[1]], mid[:, cols[2]]), least_hi)
 
 
 def _median(img: np.ndarray, size: int, rows_per_block: int = 128) -> np.ndarray:
-    """Median over a size x size window (edges replicated). 3x3 by a sorting network (10x faster
-    than np.median, which matters: the service estimates error after every pass); other sizes a
+    """Median over a size x size window (edges replicated). 3x3 by _median3x3 (much faster than
+    np.median, which matters: the service estimates error after every pass); other sizes a
     block of rows at a time so the stack of shifted copies stays small for big images."""
     r = size // 2
     p = np.pad(img, ((r, r), (r, r), (0, 0)), mode="edge")
     h, w = img.shape[:2]
     if size == 3:
-        v = [p[i:i + h, j:j + w] for i in range(3) for j in range(3)]
-        for a, b in _MEDIAN9:
-            v[a], v[b] = np.minimum(v[a], v[b]), np.maximum(v[a], v[b])
-        return v[4]
+        return _median3x3(p, h, w)
     out = np.empty_like(img)
     for y in range(0, h, rows_per_block):
         n = min(rows_per_block, h - y)

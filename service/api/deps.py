@@ -18,11 +18,11 @@ __all__ = ["BatchesDep", "Caller", "CallerDep", "Manager", "Page", "PageDep", "R
            "get_caller", "get_manager", "get_settings"]
 
 
-def get_manager(request: Request) -> JobManager:
+async def get_manager(request: Request) -> JobManager:
     return request.app.state.manager
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
@@ -30,7 +30,7 @@ Manager = Annotated[JobManager, Depends(get_manager)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def get_batches(request: Request) -> BatchManager:
+async def get_batches(request: Request) -> BatchManager:
     return request.app.state.batches
 
 

@@ -67,12 +67,14 @@ class Page:
         return Response(to_json(page), media_type="application/json", headers=self.headers(cursor))
 
 
-def get_page(request: Request,
-             limit: Annotated[int | None, Query(ge=1, description="items per page (default: setting "
-                                                "page_limit_default; more than page_limit_max "
-                                                "gives page_limit_max)")] = None,
-             cursor: Annotated[str | None, Query(max_length=200, description="from the previous "
-                                                 "page's X-Next-Cursor or Link")] = None) -> Page:
+async def get_page(
+        request: Request,
+        limit: Annotated[int | None, Query(ge=1, description="items per page (default: setting "
+                                           "page_limit_default; more than page_limit_max gives "
+                                           "page_limit_max)")] = None,
+        cursor: Annotated[str | None, Query(max_length=200, description="from the previous "
+                                            "page's X-Next-Cursor or Link")] = None) -> Page:
+    # async: no I/O, so no hop to the thread pool (FastAPI runs a plain def dependency there).
     settings: Settings = request.app.state.settings
     # A larger limit is served as the largest page, as the description says.
     size = min(limit or settings.page_limit_default, settings.page_limit_max)

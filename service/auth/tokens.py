@@ -151,9 +151,9 @@ def _unauthorized(rule: str) -> ApiError:
     return ApiError(401, f"authorization: {rule}", headers={"WWW-Authenticate": "Bearer"})
 
 
-def get_caller(request: Request, bearer: Annotated[object, Depends(_bearer)] = None,
-               query: Annotated[str | None, Depends(_query)] = None,
-               cookie: Annotated[str | None, Depends(_cookie)] = None) -> Caller:
+async def get_caller(request: Request, bearer: Annotated[object, Depends(_bearer)] = None,
+                     query: Annotated[str | None, Depends(_query)] = None,
+                     cookie: Annotated[str | None, Depends(_cookie)] = None) -> Caller:
     """The request's caller (FastAPI dependency); 401 without a valid token once tokens exist,
     429 when a student's token goes over its request rate."""
     tokens: TokenStore = request.app.state.tokens

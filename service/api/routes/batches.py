@@ -28,7 +28,7 @@ from service.course.report import SubmissionRow, counts
 from service.course.submissions import BatchInputError
 
 
-def staff_only(caller: Caller = Depends(get_caller)) -> Caller:
+async def staff_only(caller: Caller = Depends(get_caller)) -> Caller:
     if not caller.staff:
         raise ApiError(403, "authorization: batches are run by staff tokens")
     return caller
