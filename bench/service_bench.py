@@ -110,10 +110,12 @@ def main() -> None:
             finally:
                 cold.stop()
         env = {"PAINTFARM_WORKER_NICE": str(args.worker_nice)}
-        servers = {"service": Server(Path(tmp) / "warm", workers=args.workers, env=env)}
+        servers = {"service": Server(Path(tmp) / "warm", workers=args.workers,
+                                     env={**env, "PYTHONPATH": str(ROOT)})}
         if args.compare_root:
-            servers["compare"] = Server(Path(tmp) / "compare", workers=args.workers, env=env,
-                                        root=args.compare_root.resolve())
+            root = args.compare_root.resolve()  # its code, not this checkout's on PYTHONPATH
+            servers["compare"] = Server(Path(tmp) / "compare", workers=args.workers,
+                                        env={**env, "PYTHONPATH": str(root)}, root=root)
         kinds = ["bench", f"bench nice {args.worker_nice}", *servers]
         rounds, lat, cpu, record = [], [], {k: [] for k in servers}, None
         try:
