@@ -113,6 +113,12 @@ class Settings(BaseModel):
 
 
 # --- The request path (fixed sizes, not settings) ----------------------------------------------
+#: The service process's GIL switch interval (Python's default is 5 ms). The event loop, the
+#: request threads, the pass engines and the worker pool's supervisor share one GIL; a thread
+#: that wakes (a tile came back and its worker waits for the next one; a POST's commit is
+#: done) waits up to this long for a thread that is computing (an error estimate, a PNG
+#: encode) to hand the GIL over. 1 ms keeps those waits short at little switching cost.
+GIL_SWITCH_INTERVAL_S = 0.001
 #: Scenes whose compile warnings are remembered by the digest of their JSON
 #: (service/jobs/scene_warnings.py): a scene sent again is not compiled again for them.
 SCENE_WARNINGS_CACHE = 256
