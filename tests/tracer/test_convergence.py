@@ -77,3 +77,17 @@ def test_mean_matches_the_mitsuba_reference():
         var = (film.variance_of_mean()[..., c].sum() + ref_var[..., c].sum()) / n ** 2
         z = (film.image()[..., c].mean() - ref[..., c].mean()) / np.sqrt(var)
         assert abs(z) < 4.0, (c, z)
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 3), (2, 9, 1), (5, 7, 3), (64, 48, 3)])
+def test_3x3_median_is_exactly_the_median_of_each_window(shape):
+    """The error estimate's 3x3 median (sorted columns, then three medians of three) selects
+    the same value np.median does, ties and image edges included."""
+    from tracer.film import _median
+    rng = np.random.default_rng(7)
+    h, w = shape[:2]
+    for img in (rng.random(shape), rng.integers(0, 3, shape).astype(np.float64),
+                np.where(rng.random(shape) < 0.05, 1e6, rng.random(shape))):  # fireflies
+        p = np.pad(img, ((1, 1), (1, 1), (0, 0)), mode="edge")
+        windows = np.stack([p[i:i + h, j:j + w] for i in range(3) for j in range(3)])
+        assert np.array_equal(_median(img, 3), np.median(windows, axis=0))
