@@ -11,8 +11,9 @@ work that nice-0 bench workers take from, so this is the like-for-like figure), 
 scene and spp as a service job whose PNG a viewer fetches every --poll seconds; with
 --compare-root, also the job on a server running that checkout's code (before/after side by
 side). The order rotates round by round so a drift in the machine's load falls on all alike.
-Prints every round and the medians, and the service process's CPU seconds per job (what the
-service spends beside the workers: a figure the machine's load barely moves).
+Prints every round and the medians, the service process's CPU seconds per job (what the
+service spends beside the workers: a figure the machine's load barely moves) and the viewer's
+own (this process's) CPU seconds per job, which it takes from the same cores.
 """
 import argparse
 import json
@@ -118,6 +119,7 @@ def main() -> None:
                                         env={**env, "PYTHONPATH": str(root)}, root=root)
         kinds = ["bench", f"bench nice {args.worker_nice}", *servers]
         rounds, lat, cpu, record = [], [], {k: [] for k in servers}, None
+        viewer_cpu = {k: [] for k in servers}  # the polling client's own CPU, on the same cores
         try:
             for server in servers.values():
                 server.start()
@@ -133,9 +135,10 @@ def main() -> None:
                         got[what] = bench_sps(args.size, args.spp, args.workers, args.worker_nice)
                     else:
                         pid = servers[what].proc.pid
-                        c0 = cpu_seconds(pid)
+                        c0, v0 = cpu_seconds(pid), time.process_time()
                         wall, lat_k, rec = viewed_job(servers[what], args.size, args.spp, args.poll)
                         cpu[what].append(cpu_seconds(pid) - c0)
+                        viewer_cpu[what].append(time.process_time() - v0)
                         got[what] = samples / wall
                         # The record's own span: the same job less the viewer's poll interval.
                         got[f"{what} record"] = samples / (rec["finished_at"] - rec["created_at"])
@@ -177,6 +180,8 @@ def main() -> None:
                       f"**{statistics.median(ratios):.3f}** ({min(ratios):.3f} - "
                       f"{max(ratios):.3f}) |")
         print(f"| {w} process CPU per job, median | {statistics.median(cpu[w]):.2f} s |")
+        print(f"| the viewer's own CPU per {w} job (this process: HTTP client), median | "
+              f"{statistics.median(viewer_cpu[w]):.2f} s |")
     print(f"| service job samples/s (render time in the job record), last | "
           f"{record['samples_per_s']:,.0f} |")
     for nice, values in ((args.worker_nice, lat), (0, sorted(lat0))):
