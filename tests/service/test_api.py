@@ -199,7 +199,8 @@ def test_infinite_variance_roulette_is_warned_about(server):
         job = c.post("/jobs", json={"scene": furnace}).json()
         seen = wait_job(c, job["id"], check=lambda v: v["warnings"])
         assert any("infinite variance" in w for w in seen["warnings"]), seen["warnings"]
-        assert len(seen["warnings"]) == len(set(seen["warnings"]))  # the runner's compile adds none again
+        # The job's own compile, when it starts, adds none a second time.
+        assert len(seen["warnings"]) == len(set(seen["warnings"]))
         furnace["render"]["russian_roulette"]["mode"] = "throughput"
         calm = c.post("/jobs", json={"scene": furnace}).json()
         assert wait_job(c, calm["id"])["warnings"] == []

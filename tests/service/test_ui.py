@@ -8,7 +8,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.conftest import room
+from tests.service.conftest import room, wait_job
 from tests.service.test_auth import bearer, token
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the test extra installs playwright")
@@ -191,6 +191,8 @@ def test_job_page_shows_the_scene_warnings(server, page):
     scene["materials"]["wall"]["albedo"] = [0.98, 0.98, 0.98]
     with server.client() as c:
         job = c.post("/jobs", json={"scene": scene}).json()
+        # Found off the request path: in the view a moment after the 202.
+        job = wait_job(c, job["id"], check=lambda v: v["warnings"])
         assert job["warnings"]
         page.goto(f"/ui/jobs/{job['id']}")
         expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
