@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 
 from tracer import Film, compile_scene, tile_grid
 from workers.passes import run_passes
@@ -27,6 +28,10 @@ class JobRunner:
         #: The job manager whose job this runs: its store, backend, compiler, pass schedule and
         #: change notifications.
         self.manager = manager
+        #: Writes landed films beside the error estimate (_land_pass): one thread per job
+        #: that may run at once, so one job's write never waits behind another's.
+        self._film_writer = ThreadPoolExecutor(max(1, manager.settings.max_running_jobs),
+                                               thread_name_prefix="film-writer")
 
     def run(self, job) -> None:
         """In the job's own thread: compile, render the passes, stop by the rules."""
@@ -111,7 +116,15 @@ class JobRunner:
                 core_seconds += r.seconds
             film.spp_done, film.passes_done = rec.spp_done + n, rec.passes_done + 1
             self.manager.store.job_dir(job.id).mkdir(parents=True, exist_ok=True)
-            rec.film_sha256 = film.save(self.manager.store.film_path(job.id))
+            # The film's write (mostly fsync and hashing, which release the GIL) overlaps the
+            # error estimate (numpy): the pass engine waits for the longer of the two, not
+            # their sum, before it hands the parked tiles their next pass. Both only read the
+            # film; the record is saved after both, so it still points at a film on disk.
+            saving = self._film_writer.submit(film.save, self.manager.store.film_path(job.id))
+            try:
+                rel, rmse = film.estimated_errors(independent)
+            finally:
+                rec.film_sha256 = saving.result()
             job.film_version += 1
             rec.spp_done, rec.passes_done = film.spp_done, film.passes_done
             rec.spp_mean = film.mean_spp
@@ -120,7 +133,6 @@ class JobRunner:
             rec.samples, rec.rays, rec.invalid_samples = film.samples, film.rays, film.invalid
             rec.invalid_sample_records = [list(s) for s in film.invalid_samples]
             rec.image_at = _now()
-            rel, rmse = film.estimated_errors(independent)
             finite = math.isfinite(rel)
             rec.convergence.append(ConvergencePoint(
                 elapsed_s=round(rec.elapsed_s, 4), spp=rec.spp_done,
