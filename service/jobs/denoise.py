@@ -8,6 +8,7 @@ alone: the tracer keeps no albedo or normal buffers.
 """
 from __future__ import annotations
 
+import functools
 import importlib.util
 import threading
 from collections import OrderedDict
@@ -19,7 +20,10 @@ from tracer import encode_image
 from service.jobs.manager import JobManager
 
 
+@functools.cache
 def available() -> bool:
+    # Once per process: every job view asks (its links), and find_spec searches sys.path on
+    # the disk each time (a package installed while the service runs shows after a restart).
     return importlib.util.find_spec("pyoidn") is not None
 
 
