@@ -137,7 +137,8 @@ def cmd_serve(args) -> None:
     import uvicorn
 
     from service.api.app import create_app
-    from service.config import GIL_SWITCH_INTERVAL_S, Settings
+    from service.api import runtime
+    from service.config import Settings
 
     from service.jobs.store import Store, StoreDamaged
 
@@ -148,7 +149,7 @@ def cmd_serve(args) -> None:
     except StoreDamaged as err:
         print(f"paintfarm serve: cannot start: {err}", file=sys.stderr)
         sys.exit(2)
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    runtime.install()  # GIL switch interval, garbage-collector pauses
     # SIGTERM/SIGINT: uvicorn stops accepting, gives open connections (event streams)
     # stop_connections_s, then the app's lifespan stops jobs and pools (settings.stop_deadline_s).
     try:

@@ -119,6 +119,10 @@ class Settings(BaseModel):
 #: done) waits up to this long for a thread that is computing (an error estimate, a PNG
 #: encode) to hand the GIL over. 1 ms keeps those waits short at little switching cost.
 GIL_SWITCH_INTERVAL_S = 0.001
+#: The service freezes what survives each full garbage collection, so the next walks only newer
+#: objects (service/api/runtime.py); this often the freeze is lifted for one complete collection,
+#: so that a reference cycle among long-lived objects is still reclaimed.
+GC_UNFREEZE_S = 3600.0
 #: Scenes whose compile warnings are remembered by the digest of their JSON
 #: (service/jobs/scene_warnings.py): a scene sent again is not compiled again for them.
 SCENE_WARNINGS_CACHE = 256

@@ -3,8 +3,15 @@
 A job record (service.jobs.records.JobRecord) is stored as its JSON keyed by id (plus the columns
 the list filters on); the film of a job is jobs/<id>/film.npz, written atomically and durably
 after every pass, its checksum in the record (service.jobs.recovery checks it at start). A
-database that cannot be read stops the start with StoreDamaged, which names the file. A batch record is a JSON document too; a batch's submissions and output files live
-under batches/<id>/.
+database that cannot be read stops the start with StoreDamaged, which names the file. A batch
+record is a JSON document too; a batch's submissions and output files live under batches/<id>/.
+
+Writes are durable when they return: the database runs with synchronous=FULL, so a committed
+record survives a crash of the service and a power cut. One fsync per write would cap the
+service at the disk's fsync rate (about 5 ms here: under 200 POST /jobs a second), so writes are
+group-committed: a writer that finds a commit in flight queues its statement and waits; when
+that commit ends, one waiter commits everything queued meanwhile in one transaction (one fsync),
+and each writer returns only once its own statement is committed (docs/architecture.md).
 """
 from __future__ import annotations
 

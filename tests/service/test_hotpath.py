@@ -170,3 +170,29 @@ def test_quota_admission_still_counts_jobs_whose_commit_is_in_flight(make_server
     with ThreadPoolExecutor(16) as pool:
         codes = list(pool.map(post, range(16)))
     assert codes.count(202) == n and codes.count(429) == 16 - n, codes
+
+
+def test_full_collections_freeze_their_survivors_and_new_cycles_are_still_collected():
+    """service.api.runtime: after a full collection what survived is frozen (the next one walks only
+    newer objects); garbage cycles made later are still reclaimed. In a process of its own, so
+    this test process's collector is left as it is."""
+    code = """
+import gc
+from service.api import runtime
+runtime.install()
+kept = [[i] for i in range(50_000)]
+gc.collect()
+assert gc.get_freeze_count() >= 50_000, gc.get_freeze_count()
+class Node:
+    pass
+for _ in range(100):
+    a, b = Node(), Node()
+    a.other, b.other = b, a
+del a, b
+assert gc.collect() >= 200
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    assert "leaked" not in out.stderr  # extension modules' exit checks see everything freed
