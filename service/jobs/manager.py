@@ -178,6 +178,10 @@ class JobManager:
         resolve in, kept so a restart can reload. adaptive: adaptive sampling on or off; None:
         on with a time limit or a target error. admit: called (atomically with counting the new
         job) to refuse it by raising, e.g. a quota check that lists the manager's jobs."""
+        if job_id is not None:  # known already: no record to build (nor scene files to hash)
+            with self._lock:
+                if job_id in self._jobs:
+                    return self._jobs[job_id]
         spp = scene.render.spp
         now = _now()
         record = JobRecord(
