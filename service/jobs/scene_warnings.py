@@ -75,4 +75,8 @@ class SceneWarnings:
                     self.remember(job.record.scene, found)
             except Exception:  # the job's own compile, when it starts, reports the error
                 continue
-            self.manager.add_warnings(job, found)
+            try:
+                self.manager.add_warnings(job, found)
+            except Exception:  # the store is closing (shutdown): the job's start finds them again
+                if self.manager.stopping:
+                    return
