@@ -130,6 +130,21 @@ class Settings(BaseModel):
         return cls(**values)
 
 
+# --- The request path (fixed sizes, not settings) ----------------------------------------------
+#: The service process's GIL switch interval (Python's default is 5 ms). The event loop, the
+#: request threads, the pass engines and the worker pool's supervisor share one GIL; a thread
+#: that wakes (a tile came back and its worker waits for the next one; a POST's commit is
+#: done) waits up to this long for a thread that is computing (an error estimate, a PNG
+#: encode) to hand the GIL over. 1 ms keeps those waits short at little switching cost.
+GIL_SWITCH_INTERVAL_S = 0.001
+#: The service freezes what survives each full garbage collection, so the next walks only newer
+#: objects (service/api/runtime.py); this often the freeze is lifted for one complete collection,
+#: so that a reference cycle among long-lived objects is still reclaimed.
+GC_UNFREEZE_S = 3600.0
+#: Scenes whose compile warnings are remembered by the digest of their JSON
+#: (service/jobs/scene_warnings.py): a scene sent again is not compiled again for them.
+SCENE_WARNINGS_CACHE = 256
+
 # --- Batch reports and grading (fixed presentation and metric choices, not settings) -----------
 #: PSNR of two identical display images is infinite, which JSON cannot hold: they report this
 #: instead. It lies above any finite PSNR of 8-bit images (one code off in one channel of a

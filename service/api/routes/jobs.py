@@ -16,7 +16,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Response
 from pydantic import TypeAdapter
 
-from tracer import SceneError, compile_scene
+from tracer import SceneError
 
 from service.auth import quotas
 from service.auth.tokens import Caller, CallerDep, get_caller
@@ -99,20 +99,22 @@ def admit(options: JobOptions, scene, manager, settings, caller: Caller, *,
         over.append(f"tile_size: {options.tile_size} exceeds the limit of {settings.max_tile_size}")
     if over:
         raise ApiError(422, *over)
-    warnings = [*compile_scene(scene).warnings, *warnings]
     r = scene.render
+    pixel_samples = r.width * r.height * r.spp
     job_id = scene_dir = None
     if files is not None:  # the job's own id names the folder its files are kept in; they are
         # on disk (fsynced) before the job exists, outside the admission lock
         job_id = uuid.uuid4().hex[:16]
         scene_dir = str(job_files.keep(files, manager.store.job_dir(job_id)))
     try:
-        with quotas.ADMISSION:
-            quotas.check_new_job(manager, caller, settings, r.width * r.height * r.spp)
-            job = manager.create(scene, options.name, options.priority, options.tile_size,
-                                 options.time_limit_s, options.target_error, warnings,
-                                 owner=caller.name, adaptive=options.adaptive, job_id=job_id,
-                                 scene_dir=scene_dir)
+        # Durable when it returns (group-committed with POSTs that arrive together); the
+        # scene's compile warnings are found off the request path (service.jobs.scene_warnings).
+        job = manager.create(scene, options.name, options.priority, options.tile_size,
+                             options.time_limit_s, options.target_error, list(warnings),
+                             owner=caller.name, adaptive=options.adaptive, job_id=job_id,
+                             scene_dir=scene_dir, find_warnings=True,
+                             admit=lambda: quotas.check_new_job(manager, caller, settings,
+                                                                pixel_samples))
     except BaseException:
         if job_id is not None:  # over a quota: the files never became a job
             shutil.rmtree(manager.store.job_dir(job_id), ignore_errors=True)
