@@ -89,6 +89,15 @@ def _now() -> float:
 
 
 class JobManager:
+    """The service's job table: create, restore, list, cancel, delete, images, dispatch and stop.
+
+    About 300 lines, over the house's 250, on purpose: what is left here is the table and the
+    order of its locks (admission, then the table, never across the store's commit), which
+    must be read in one place to be kept right. Everything that could leave did: rendering a
+    started job and its stopping rules (runner.py), telling waiters and listeners
+    (changes.py), what a restart finds (recovery.py), warnings found off the request path
+    (scene_warnings.py), the views (views.py)."""
+
     def __init__(self, settings: Settings, backend, store: Store):
         self.settings = settings
         self.backend = backend
