@@ -1,6 +1,10 @@
 """Shared helpers for the tests: scenes built in code and single-process renders."""
 from __future__ import annotations
 
+import io
+import stat
+import zipfile
+
 import numpy as np
 
 from tracer import Film, compile_scene, parse_scene, render_tile, tile_grid
@@ -104,3 +108,17 @@ def render_passes(sc, schedule, tile_size, *, adaptive=True, backend=None, film=
                independent_samples=sc.render.sampler == "random",
                **({"block_size": block_size} if block_size else {}))
     return film
+
+
+def zip_bytes(entries: dict, symlinks=()) -> bytes:
+    """A zip of entries {name: data}, plus symlink entries (name, target) as a Unix zip tool
+    writes them: the hostile archives of the upload and submission tests."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+        for name, target in symlinks:
+            info = zipfile.ZipInfo(name)
+            info.external_attr = (stat.S_IFLNK | 0o777) << 16
+            zf.writestr(info, target)
+    return buf.getvalue()

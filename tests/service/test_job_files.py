@@ -9,19 +9,17 @@ nora itself, whose kernel the batch tests compile already.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import shutil
-import stat
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
 
+from tests.helpers import zip_bytes
 from tests.service.conftest import ROOT, Server, wait_job
 from tracer import read_image
 
@@ -60,16 +58,7 @@ def post_files(client: httpx.Client, folder: Path, names=None, **form):
     return client.post("/jobs", files=files, data=form)
 
 
-def zip_of(entries: dict, symlinks=()) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, data in entries.items():
-            zf.writestr(name, data)
-        for name, target in symlinks:
-            info = zipfile.ZipInfo(name)
-            info.external_attr = (stat.S_IFLNK | 0o777) << 16
-            zf.writestr(info, target)
-    return buf.getvalue()
+zip_of = zip_bytes
 
 
 def folder_zip(folder: Path, top: str | None = "nora") -> bytes:

@@ -2,8 +2,6 @@
 symlinks, zip bombs) refused without writing a byte outside the batch's folder."""
 import json
 import os
-import stat
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -11,6 +9,7 @@ import pytest
 from service.course.batches import BatchOptions, prepare, submission_seed
 from service.config import Settings
 from service.course.submissions import BatchInputError, read_submissions
+from tests.helpers import zip_bytes
 from tests.service.conftest import ROOT, room
 
 COURSE = ROOT / "examples" / "course"
@@ -96,13 +95,7 @@ def test_limits_name_their_setting(tmp_path):
 
 
 def make_zip(path: Path, entries: dict, symlinks=()) -> Path:
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, data in entries.items():
-            zf.writestr(name, data)
-        for name, target in symlinks:
-            info = zipfile.ZipInfo(name)
-            info.external_attr = (stat.S_IFLNK | 0o777) << 16
-            zf.writestr(info, target)
+    path.write_bytes(zip_bytes(entries, symlinks))
     return path
 
 

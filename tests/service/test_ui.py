@@ -318,6 +318,15 @@ def test_pages_with_tokens(make_server, browser):
         assert errors == []
 
 
+def _submit_and_wait_done(page, server) -> dict:
+    """Press the submit page's button, wait on the job page for done, return the job's record."""
+    page.click("#submit")
+    page.wait_for_url("**/ui/jobs/*")
+    expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
+    with server.client() as c:
+        return c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
+
+
 def test_submit_a_folder_and_a_zip_with_their_files(server, page, tmp_path):
     """A textured scene (an OBJ with vt, a PNG on it and on a plane) picked as a folder, then
     as a zip, goes up as multipart and renders; the job keeps the files it came with."""
@@ -330,11 +339,7 @@ def test_submit_a_folder_and_a_zip_with_their_files(server, page, tmp_path):
     assert json.loads(page.input_value("#scene"))["objects"][9]["file"] == "crate.obj"
     page.fill("#name", "ui folder")
     page.fill("#spp", "3")
-    page.click("#submit")
-    page.wait_for_url("**/ui/jobs/*")
-    expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
-    with server.client() as c:
-        job = c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
+    job = _submit_and_wait_done(page, server)
     assert job["name"] == "ui folder" and job["progress"]["spp_target"] == 3
     assert job["files"]["wood.png"] == sha((NORA / "wood.png").read_bytes())
     # The job page lists the files it keeps, with their hashes.
@@ -348,10 +353,6 @@ def test_submit_a_folder_and_a_zip_with_their_files(server, page, tmp_path):
     page.set_input_files("#archive", str(tmp_path / "nora.zip"))
     expect(page.locator("#files")).to_contain_text("nora.zip")
     page.fill("#name", "ui zip")
-    page.click("#submit")
-    page.wait_for_url("**/ui/jobs/*")
-    expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
-    with server.client() as c:
-        job = c.get(f"/jobs/{page.url.rsplit('/', 1)[1]}").json()
+    job = _submit_and_wait_done(page, server)
     assert job["name"] == "ui zip" and job["progress"]["spp_target"] == 2
     assert set(job["files"]) == {"scene.json", "wood.png", "crate.obj"}
