@@ -29,7 +29,7 @@ from numba.extending import intrinsic
 
 from .. import constants as C
 from .codes import STACK_SLOT
-from .jit import kernel
+from .jit import kernel, shared_kernel
 from .triangles import ray_frame, triangle_distance
 from .vec import cross, dot, sub
 
@@ -148,11 +148,10 @@ def plane_t(tris, k, o, d):
 
 
 @kernel
-def leaving_tnear(geometry, leaving, t0, extent):
+def leaving_tnear(ns, nt, leaving, t0, extent):
     """Where Embree starts the ray: past its rounding of the triangle the ray leaves (a relative
     offset, so it holds at any scale); at once from anything else, or from the box's entry."""
-    ns = geometry[0].shape[0]
-    if t0 == 0.0 and ns <= leaving and leaving < ns + geometry[6].shape[0]:
+    if t0 == 0.0 and ns <= leaving and leaving < ns + nt:
         return C.EMBREE_TNEAR_REL * extent
     return 0.0
 
@@ -161,13 +160,21 @@ def leaving_tnear(geometry, leaving, t0, extent):
 def embree_closest(geometry, o, d, leaving, t_max):
     """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
     on the original coordinates."""
-    tris, fr, handles, stack = geometry[6], geometry[15], geometry[16], geometry[STACK_SLOT]
-    ns = geometry[0].shape[0]
+    return embree_closest_in(geometry[6], geometry[15], geometry[16], geometry[STACK_SLOT],
+                             geometry[0].shape[0], o, d, leaving, t_max)
+
+
+@shared_kernel
+def embree_closest_in(tris, fr, handles, stack, ns, o, d, leaving, t_max):
+    """embree_closest on the arrays it reads. Called, not inlined: it is the same code in every
+    kernel variant with triangles, so it compiles once (and is cached) instead of once per
+    variant and call site; its arguments are four arrays, not the geometry tuple, so a call
+    costs little beside Embree's own traversal."""
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return INF, -1
     extent = fr[9]
-    tnear = leaving_tnear(geometry, leaving, t0, extent)
+    tnear = leaving_tnear(ns, tris.shape[0], leaving, t0, extent)
     tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
     ray = rayhit_address(stack)
     frame = ray_frame(d)
@@ -195,12 +202,18 @@ def embree_occluded(geometry, o, d, leaving, t_max):
     """Does a triangle lie on the ray before t_max, short of it by Embree's rounding (so the
     target itself, at t_max, does not count)? Starts past the surface the ray leaves as
     embree_closest does."""
-    fr, handles, stack = geometry[15], geometry[16], geometry[STACK_SLOT]
+    return embree_occluded_in(geometry[15], geometry[16], geometry[STACK_SLOT],
+                              geometry[0].shape[0], geometry[6].shape[0], o, d, leaving, t_max)
+
+
+@shared_kernel
+def embree_occluded_in(fr, handles, stack, ns, nt, o, d, leaving, t_max):
+    """embree_occluded on the arrays it reads; called, as embree_closest_in."""
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return False
     extent = fr[9]
-    tnear = leaving_tnear(geometry, leaving, t0, extent)
+    tnear = leaving_tnear(ns, nt, leaving, t0, extent)
     tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
     if not tfar > tnear:
         return False

@@ -133,7 +133,12 @@ def light_visible(geometry, o, d, leaving, inward, target):
     if HAS_ENVIRONMENT and target < 0:
         return closest_hit(geometry, o, d, leaving, inward)[1] < 0
     if HAS_EMBREE:
-        return embree_visible(geometry, o, d, leaving, inward, target)
+        # Where the any-hit test cannot decide, closest_hit does, from this one call site: an
+        # inlined helper is compiled once per call site, and closest_hit with Embree is large.
+        decided, visible = embree_visible(geometry, o, d, leaving, inward, target)
+        if decided:
+            return visible
+        return closest_hit(geometry, o, d, leaving, inward)[1] == target
     if HAS_BVH:
         # The BVH's traversal order decides which hits it meets first; keep its closest hit.
         return closest_hit(geometry, o, d, leaving, inward)[1] == target
@@ -180,10 +185,11 @@ def light_visible(geometry, o, d, leaving, inward, target):
 
 @kernel
 def embree_visible(geometry, o, d, leaving, inward, target):
-    """light_visible with triangles in Embree: spheres and planes decide in float64 as in
-    closest_hit, then one rtcOccluded1 up to the target: nothing there, visible; something, and
-    closest_hit decides. The same answer as closest_hit(...)[1] == target but where Embree's
-    float32 puts a triangle within its rounding of the target's distance."""
+    """light_visible with triangles in Embree, as (decided, visible): spheres and planes decide
+    in float64 as in closest_hit, then one rtcOccluded1 up to the target: nothing there, visible;
+    something, and closest_hit decides (decided False). The same answer as
+    closest_hit(...)[1] == target but where Embree's float32 puts a triangle within its rounding
+    of the target's distance."""
     spheres, planes = geometry[0], geometry[3]
     ns = spheres.shape[0]
     nt = geometry[6].shape[0]
@@ -210,15 +216,15 @@ def embree_visible(geometry, o, d, leaving, inward, target):
     else:
         t_target = triangle_distance(geometry[6], target - ns, o, ray_frame(d))
         if not t_target < INF or target == leaving:
-            return closest_hit(geometry, o, d, leaving, inward)[1] == target
+            return False, False
         visible = t_target < t_best or (t_target == t_best and target < hit)
     if not visible:
-        return False
+        return True, False
     if not embree_occluded(geometry, o, d, leaving, t_target):
-        return True
+        return True, True
     # Something blocks: Embree cannot say whether it is the surface the ray leaves (met again at
     # a grazing angle), which closest_hit searches past.
-    return closest_hit(geometry, o, d, leaving, inward)[1] == target
+    return False, False
 
 
 @kernel

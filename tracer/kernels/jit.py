@@ -13,7 +13,11 @@ Two decorators, one set of options:
   whole Sobol'/Halton/random chain), Numba-IR inlining was most of the compile time:
   smallpaint's kernel compiled in 34.8 s all inlined, 11.8 s with them shared (same bits,
   README "Cold start"). The BVH traversal stays inlined: called, a 72-triangle mesh scene
-  traced 0.72x the samples/s (one run on a busy machine), for 18 s instead of 74 s compiling. They return no raw product a caller could fuse into a
+  traced 0.72x the samples/s (one run on a busy machine), for 18 s instead of 74 s compiling.
+  Embree's ray query (kernels.embree) and the texture lookup are shared too, taking the few
+  arrays they read rather than the geometry tuple: inlined at every closest_hit and shadow ray
+  they were most of a triangle variant's compile (the textured OBJ 43 s -> 23 s, and it traced
+  faster, not slower). The samplers return no raw product a caller could fuse into a
   multiply-add (a sample is an integer times 2^-53, exact), so calling rather than inlining
   them changes no bit: tests/tracer/test_kernel_variants.py renders scenes of every feature
   against images of the all-inlined kernels.

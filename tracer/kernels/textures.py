@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .jit import kernel
+from .jit import kernel, shared_kernel
 
 TEX_CHECKERBOARD = 0
 TEX_IMAGE = 1
@@ -106,10 +106,11 @@ def _texel(params, texels, t, x, y):
     return float(texels[k, 0]), float(texels[k, 1]), float(texels[k, 2])
 
 
-@kernel
+@shared_kernel
 def texture_value(params, texels, t, u, v, checkerboard, image):
     """The texture t's RGB at (u, v); checkerboard / image: may the scene have that kind (the
-    kernel's feature flags, so an absent kind's code is deleted)."""
+    kernel's feature flags). Called, not inlined: the same code for every textured variant,
+    compiled once; a lookup is a few hundred instructions beside a call's few."""
     u = u * params[t, T_SCALE_U]
     v = v * params[t, T_SCALE_V]
     if checkerboard and (not image or params[t, T_KIND] == TEX_CHECKERBOARD):
