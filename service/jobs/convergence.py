@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import os
 import platform
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,7 +110,12 @@ def write_outputs(curves: list[Curve], out_dir: str, workers: int) -> None:
             for p in c.points:
                 w.writerow([c.name, *p])
     (out / "convergence.md").write_text(table(curves, workers) + "\n")
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:  # the plot is optional: the table and the CSV hold every figure
+        print(f"{out / 'convergence.png'}: not drawn (matplotlib is not installed: "
+              "pip install 'paintfarm[bench]')", file=sys.stderr)
+        return
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 5), dpi=110)
