@@ -33,7 +33,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from service.config import (BIAS_BLOCK_PX, BIAS_FALSE_ALARM, BIAS_MIN_REFERENCE_DOF,
                             BIAS_NOISE_POOL_BLOCKS, BIAS_VARIANCE_FLOOR)
@@ -156,6 +155,10 @@ def bias_test(image: np.ndarray, reference: np.ndarray, reference_variance: np.n
         t = np.where(tested, d_mean / np.sqrt(se2), 0.0)
         dof = np.where(tested, se2 ** 2 / (se2_s ** 2 / dof_s + se2_r ** 2 / dof_r), 1.0)
     dof = np.nan_to_num(dof, nan=1.0, posinf=1e9)
+    # Imported here, not at the top: scipy.stats costs about a second to import, and every
+    # `paintfarm serve` imports this module (the batch watcher) whether it grades or not.
+    from scipy import stats
+
     p = np.where(tested, 2.0 * stats.t.sf(np.abs(t), np.maximum(dof, 1.0)), 1.0)
     # An exact difference with no noise at all (identical except a block): biased for sure.
     exact = ~tested & (np.abs(d_mean) > 0)
