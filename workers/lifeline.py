@@ -34,6 +34,11 @@ WATCHDOG_INTERVAL_S = 0.5
 #: How long a stopping pool waits for its processes to exit on their own before it kills them
 #: (seconds): short, so a service told to stop exits within its 2 s even mid-tile.
 STOP_GRACE_S = 0.5
+#: How long a stopping pool waits for an idle worker (no task sent to it) before it kills it:
+#: one in its loop reads the stop at once; one still starting (a replacement for a worker the
+#: same SIGTERM to the process group killed: numba's imports take seconds) would otherwise hold
+#: the stop for all of STOP_GRACE_S, and it has nothing to lose.
+IDLE_STOP_GRACE_S = 0.05
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
 

@@ -142,7 +142,10 @@ class LocalPool:
                 w.conn.send(None)
             except OSError:
                 pass
-        lifeline.stop_processes([w.process for w in self._workers], grace_s)
+        # Idle workers first, briefly (lifeline.IDLE_STOP_GRACE_S says why), then the busy ones.
+        idle = [w.process for w in self._workers if w.job is None]
+        lifeline.stop_processes(idle, min(grace_s, lifeline.IDLE_STOP_GRACE_S))
+        lifeline.stop_processes([w.process for w in self._workers if w.job is not None], grace_s)
 
     # --- supervisor --------------------------------------------------------------------------
     def _wake(self) -> None:
