@@ -15,6 +15,12 @@ Not applied, and why:
     the field); the schema's example (a scene without files) is the accepted one, and the
     run's HAR shows both bodies were sent. What the file rules refuse (zip slip, bombs, caps)
     is tested with real uploads in test_job_files.
+  - With tokens on, the coverage phase of POST /jobs: its ~5,400 cases (every boundary and
+    wrong type of every scene field) are the body-validation cases the tokens-off run sends
+    already, and the answers do not depend on the token; sent again, each also with the token
+    left out (ignored_auth), they took half the file's time. POST /jobs keeps the examples,
+    fuzzing and stateful phases there (ignored_auth on it included), and every other route
+    keeps all four phases in both modes.
   - GET /jobs/{id}/events is left out of the run: a stream lasts as long as its job, and these
     jobs never start. GET /events (every job's changes) lasts as long as the client listens. test_contract checks its events against the declared schema on a job
     that finishes.
@@ -33,6 +39,12 @@ SCHEMATHESIS = Path(sys.executable).parent / "schemathesis"
 NOT_APPLIED = ["positive_data_acceptance"]
 EXAMPLES = 8
 SEED = 11
+#: Tokens on: POST /jobs without its coverage phase (the module's docstring says why).
+TOKENS_ON_CONFIG = """\
+[[operations]]
+include-name = "POST /jobs"
+phases.coverage.enabled = false
+"""
 
 
 @pytest.mark.parametrize("tokens", ["off", "on"])
@@ -41,12 +53,14 @@ def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
     on declares it on every route and ignored_auth checks that each route enforces it."""
     server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
                                          "PAINTFARM_PREWARM": "false"})
-    auth = []
+    auth, config = [], []
     if tokens == "on":
         staff = token(server.data_dir, "add", "fuzz", "--role", "staff")
         auth = ["-H", f"Authorization: Bearer {staff}"]
+        (tmp_path / "schemathesis.toml").write_text(TOKENS_ON_CONFIG)
+        config = ["--config-file", str(tmp_path / "schemathesis.toml")]
     run = subprocess.run(
-        [str(SCHEMATHESIS), "run", f"{server.url}/openapi.json", "--checks", "all",
+        [str(SCHEMATHESIS), *config, "run", f"{server.url}/openapi.json", "--checks", "all",
          "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events", "--exclude-path", "/events",
          *auth, "-n", str(EXAMPLES), "--seed", str(SEED),
          "-w", "1", "--request-timeout", "30", "--no-color",
