@@ -14,6 +14,9 @@ import httpx
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
+#: How often a starting server's /health is asked (seconds): a start takes 2-3 s, and each tick
+#: of waiting past the moment it answers is lost by every test that starts one.
+HEALTH_POLL_S = 0.05
 
 
 def free_port(*taken: int) -> int:
@@ -73,7 +76,7 @@ class Server:
                     return self
             except httpx.HTTPError:
                 pass
-            time.sleep(0.2)
+            time.sleep(HEALTH_POLL_S)
         raise RuntimeError(f"server did not start: {self.log.read_text()[-3000:]}")
 
     def client(self) -> httpx.Client:
