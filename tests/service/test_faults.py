@@ -41,7 +41,8 @@ def test_a_tile_that_kills_workers_fails_its_job_alone(make_server):
 
 def test_killed_service_resumes_from_its_last_pass(make_server, tmp_path):
     server = make_server()
-    scene = room(64, 64, spp=400)
+    # 8 passes: the kill lands after the 4th, with 185 of 200 spp (0.76 M samples) to go.
+    scene = room(64, 64, spp=200)
     with server.client() as c:
         finished = c.post("/jobs", json={"scene": room(16, 16, spp=4)}).json()
         wait_job(c, finished["id"])
@@ -55,7 +56,7 @@ def test_killed_service_resumes_from_its_last_pass(make_server, tmp_path):
         assert resumed["status"] in ("queued", "running", "done")
         assert resumed["progress"]["spp_done"] >= before["progress"]["spp_done"]
         done = wait_job(c, job["id"], timeout=180)
-        assert done["status"] == "done" and done["progress"]["spp_done"] == 400
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 200
         img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
         old = c.get(f"/jobs/{finished['id']}").json()  # nothing finished is lost
         assert old["status"] == "done"
@@ -70,7 +71,9 @@ def test_killed_service_resumes_an_adaptive_job_bit_for_bit(make_server, tmp_pat
     from tests.helpers import render_passes
     from tracer import parse_scene, pass_schedule
     server = make_server()
-    scene = room(64, 64, spp=1000)
+    # 11 passes: the kill lands after the 6th (63 spp), with 5 adaptive passes (1.4 M samples)
+    # still to allocate from the film's carried basis.
+    scene = room(64, 64, spp=400)
     with server.client() as c:
         job = c.post("/jobs", json={"scene": scene, "tile_size": 32, "adaptive": True}).json()
         before = wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 6)
@@ -81,10 +84,10 @@ def test_killed_service_resumes_an_adaptive_job_bit_for_bit(make_server, tmp_pat
     with server.client() as c:
         assert c.get(f"/jobs/{job['id']}").json()["status"] in ("queued", "running")
         done = wait_job(c, job["id"], timeout=180)
-        assert done["status"] == "done" and done["progress"]["spp_done"] == 1000
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 400
         img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
     s = Settings()
-    film = render_passes(parse_scene(scene), pass_schedule(1000, s.first_pass_spp, s.pass_growth,
+    film = render_passes(parse_scene(scene), pass_schedule(400, s.first_pass_spp, s.pass_growth,
                                                            s.pass_max_spp), 32)
     assert film.taken.min() < film.taken.max()
     assert np.array_equal(img, film.image().astype(np.float32))

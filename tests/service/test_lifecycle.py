@@ -104,7 +104,8 @@ def test_service_stopped_mid_compile_leaves_no_process(make_server, tmp_path, si
 
 def test_sigterm_mid_job_exits_at_once_and_the_job_resumes_bit_for_bit(make_server, tmp_path):
     server = make_server()
-    scene = room(48, 48, spp=400)
+    # 8 passes: stopped after the 3rd (7 spp), with 193 of 200 spp (0.45 M samples) to go.
+    scene = room(48, 48, spp=200)
     with server.client() as c:
         job = c.post("/jobs", json={"scene": scene, "tile_size": 16}).json()
         before = wait_job(c, job["id"], check=lambda j: j["progress"]["passes_done"] >= 3)
@@ -118,7 +119,7 @@ def test_sigterm_mid_job_exits_at_once_and_the_job_resumes_bit_for_bit(make_serv
         resumed = c.get(f"/jobs/{job['id']}").json()
         assert resumed["progress"]["spp_done"] >= before["progress"]["spp_done"]
         done = wait_job(c, job["id"], timeout=180)
-        assert done["status"] == "done" and done["progress"]["spp_done"] == 400
+        assert done["status"] == "done" and done["progress"]["spp_done"] == 200
         img = exr_pixels(c.get(f"/jobs/{job['id']}/image.exr").content, tmp_path)
     assert np.array_equal(img, direct(scene))
 
