@@ -41,12 +41,21 @@ def _workers(n: int | None) -> int:
     return n if n else (os.cpu_count() or 1)
 
 
+def _tile_size(args) -> int:
+    """--tile-size, or the tracer's default. Looked up here, not as the parser's default: the
+    parser is built for every command, and importing tracer (numba) costs about 0.6 s that
+    `paintfarm token` has no use for."""
+    from tracer.constants import DEFAULT_TILE_SIZE
+    return DEFAULT_TILE_SIZE if args.tile_size is None else args.tile_size
+
+
 def cmd_render(args) -> None:
     from tqdm import tqdm
 
     from tracer import compile_scene, pass_schedule, tile_grid, warm_up, write_image
     from workers import LocalPool
     from workers.farm import render_progressive, warm_pool
+    args.tile_size = _tile_size(args)
 
     scene = _load(args)
     compiled = compile_scene(scene)
@@ -107,6 +116,7 @@ def cmd_bench(args) -> None:
     from tracer import compile_scene, warm_up
     from workers import LocalPool
     from workers.farm import render_image, warm_pool
+    args.tile_size = _tile_size(args)
 
     scene = _load(args)
     compiled = compile_scene(scene)
@@ -243,6 +253,7 @@ def cmd_token(args) -> None:
 def cmd_convergence(args) -> None:
     from service.jobs.convergence import run, table, write_outputs
     from service.jobs.convergence import CONFIGS
+    args.tile_size = _tile_size(args)
     configs = [c for c in CONFIGS if args.configs == "all" or c[0].split(" ")[0].rstrip(":") in
                args.configs.split(",")]
     curves = run(args.scene, args.reference, args.reference_variance, args.workers or 2,
@@ -253,7 +264,6 @@ def cmd_convergence(args) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from tracer.constants import DEFAULT_TILE_SIZE
     p = argparse.ArgumentParser(prog="paintfarm", description="A render job service for path tracing.")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -264,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--size", type=_size, help="WIDTHxHEIGHT")
         sp.add_argument("--seed", type=int)
         sp.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-        sp.add_argument("--tile-size", type=int, default=DEFAULT_TILE_SIZE)
+        sp.add_argument("--tile-size", type=int, help="tile edge in pixels (default: the tracer's)")
 
     r = sub.add_parser("render", help="render a scene to EXR (linear) or PNG (display)")
     scene_args(r)
@@ -290,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     cv.add_argument("--workers", type=int, default=2)
     cv.add_argument("--seconds", type=float, default=20.0, help="time budget per configuration")
     cv.add_argument("--max-spp", type=int, default=4096)
-    cv.add_argument("--tile-size", type=int, default=DEFAULT_TILE_SIZE)
+    cv.add_argument("--tile-size", type=int, help="tile edge in pixels (default: the tracer's)")
     cv.add_argument("-o", "--output-dir", default="convergence")
     cv.add_argument("--configs", default="all",
                     help="comma list of: lecture, default, adaptive, sampler, uniform, path (or all)")

@@ -17,8 +17,6 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from tracer import error_path as scene_path
-
 
 class FieldError(BaseModel):
     field: str = Field(description="where: body, scene.objects[3].radius, query.limit, ...")
@@ -89,6 +87,9 @@ def problem(status: int, lines: list[str], headers: dict | None = None) -> JSONR
 
 
 def _field(loc) -> str:
+    # Imported here: importing tracer (numba) costs about 0.6 s, and `paintfarm token` reaches
+    # this module (through service.auth) without ever rendering or validating a scene.
+    from tracer import error_path as scene_path
     loc = tuple(loc)
     if loc and loc[0] in ("body", "query", "path", "header", "cookie"):
         where, loc = loc[0], loc[1:]

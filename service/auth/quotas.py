@@ -14,7 +14,6 @@ import time
 from service.auth.tokens import Caller
 from service.config import Settings
 from service.errors import ApiError
-from service.jobs.manager import eta_seconds
 from service.jobs.records import ACTIVE
 
 DAY_S = 24 * 3600.0
@@ -70,6 +69,9 @@ def check_new_job(manager, caller: Caller, settings: Settings, pixel_samples: in
     most = limit(caller, settings, "max_active_jobs")
     active = [j for j in mine if j.status in ACTIVE]
     if most is not None and len(active) >= most:
+        # Imported here: the job manager brings the tracer (numba, about 0.6 s), and
+        # `paintfarm token add` imports this module for LIMIT_NAMES alone.
+        from service.jobs.manager import eta_seconds
         etas = [eta_seconds(j) for j in active]
         retry = min((e for e in etas if e), default=DEFAULT_RETRY_S)
         raise ApiError(429, f"quota: {len(active)} jobs queued or running is the limit of "
