@@ -12,6 +12,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from service.course.report import read_csv
 from tests.service.conftest import ROOT, room
@@ -33,9 +34,17 @@ def statuses(report: list[dict]) -> dict[str, str]:
     return {r["student"]: r["status"] for r in report}
 
 
-def test_cli_batch_renders_the_course_and_writes_every_report_file(tmp_path):
-    out = tmp_path / "out"
-    run = paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3")
+@pytest.fixture(scope="module")
+def cli_course(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    """`paintfarm batch` of the example course at BUDGET and seed 3, run once for the file: the
+    run the first test checks, and the local render the service's and the remote CLI's images
+    are compared with (the first test renders it a second time and checks the same bits)."""
+    out = tmp_path_factory.mktemp("cli-course") / "out"
+    return paintfarm("batch", str(COURSE), "-o", str(out), *BUDGET, "--seed", "3"), out
+
+
+def test_cli_batch_renders_the_course_and_writes_every_report_file(cli_course, tmp_path):
+    run, out = cli_course
     assert run.returncode == 0
     last = run.stdout.strip().splitlines()[-1]
     assert re.fullmatch(rf"batch: 15 submissions: 8 done, 7 invalid, 0 failed, 0 canceled in "
@@ -138,7 +147,8 @@ def wait_batch(c, batch_id, timeout=900.0, check=None) -> dict:
     raise AssertionError(f"batch {batch_id} still {b['status']}: {b['counts']}")
 
 
-def test_service_batch_upload_with_hostile_entries_report_and_results(server, tmp_path):
+def test_service_batch_upload_with_hostile_entries_report_and_results(server, cli_course,
+                                                                       tmp_path):
     z = zip_course(tmp_path / "course.zip", {
         "course/../../slip.json": GOOD, "course/bomb/scene.json": GOOD,
         "course/bomb/mesh.obj": b"\0" * (32 << 20)})
@@ -172,8 +182,7 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert any(x["id"] == b["id"] for x in c.get("/batches").json())
 
         # The same batch as the CLI renders it: bit for bit (the seed is the batch's and the id's).
-        cli = tmp_path / "cli"
-        paintfarm("batch", str(COURSE), "-o", str(cli), *BUDGET, "--seed", "3")
+        cli = cli_course[1]
         exr = tmp_path / "ada.exr"
         exr.write_bytes(results.read("ada/image.exr"))
         assert np.array_equal(read_image(exr), read_image(cli / "ada" / "image.exr"))
@@ -190,15 +199,14 @@ def test_service_batch_upload_with_hostile_entries_report_and_results(server, tm
         assert c.get("/batches/nope").status_code == 404
 
 
-def test_cli_batch_on_a_server_downloads_the_same_report(server, tmp_path):
+def test_cli_batch_on_a_server_downloads_the_same_report(server, cli_course, tmp_path):
     out = tmp_path / "remote"
     run = paintfarm("batch", str(COURSE), "-o", str(out), "--server", server.url, "--spp", "8",
                     "--size", "48x48", "--seed", "3", "--quiet")
     assert run.stdout.strip().splitlines()[-1].startswith("batch: 15 submissions: 8 done, 7 invalid")
     assert {r["student"] for r in read_csv(out / "report.csv")} == {
         p.name.removesuffix(".json") for p in COURSE.iterdir()}
-    local = tmp_path / "local"
-    paintfarm("batch", str(COURSE), "-o", str(local), *BUDGET, "--seed", "3")
+    local = cli_course[1]  # the same course, budget and seed, rendered here
     for student in VALID:
         assert np.array_equal(read_image(out / student / "image.exr"),
                               read_image(local / student / "image.exr")), student
