@@ -2,16 +2,14 @@
 assignment says reference.own_scene renders each submission's scene as the reference and tests
 the student's image for bias (service/course/bias.py), with a bias map in the feedback."""
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 
 from service.course.report import read_csv
-from tests.service.conftest import ROOT, room
+from tests.helpers import render as render_film
+from tests.service.conftest import room
 from tests.service.test_batches import paintfarm
-from tracer import read_image, write_image
+from tracer import parse_scene, read_image, write_image
 
 ASSIGNMENT = {
     "name": "own renders", "budget": {"spp": 512},
@@ -21,9 +19,12 @@ ASSIGNMENT = {
 
 
 def render(scene_file, out, spp, seed):
-    subprocess.run([sys.executable, "-m", "service.cli", "render", str(scene_file), "--spp",
-                    str(spp), "--seed", str(seed), "--workers", "2", "--quiet", "-o", str(out)],
-                   cwd=ROOT, check=True, capture_output=True, timeout=300)
+    """A student's render of scene_file at spp and seed, written to out (linear EXR). In this
+    process: a `paintfarm render` per image cost a process and a worker pool each, and the
+    batch grades the image, not how it was made (test_cli runs the command)."""
+    scene = json.loads(scene_file.read_text())
+    scene["render"] = {**scene["render"], "spp": spp, "seed": seed}
+    write_image(out, render_film(parse_scene(scene)).image())
 
 
 def srgb(x):
