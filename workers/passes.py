@@ -28,6 +28,10 @@ from tracer.adaptive import allocate, plan_matches, read_plan
 
 from .task import TileTask
 
+#: How often a render waiting on its tiles looks at its cancel event (seconds): a cancel, and a
+#: stopping service's wait for its running jobs, take at most this long to be noticed.
+CANCEL_POLL_S = 0.05
+
 
 def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
                next_pass_spp: Callable[[int], int],
@@ -111,7 +115,7 @@ def run_passes(backend, scene: CompiledScene, tiles: list[Rect], film: Film,
         while futures and not cancel.is_set():
             if progress:
                 progress(len(staged[landed]), len(tiles), sizes[landed])
-            done, _ = wait(list(futures), timeout=0.5, return_when=FIRST_COMPLETED)
+            done, _ = wait(list(futures), timeout=CANCEL_POLL_S, return_when=FIRST_COMPLETED)
             for f in done:
                 j, i = futures.pop(f)
                 result = f.result()

@@ -17,11 +17,14 @@ measured on (docs/performance.md); a faster core makes tasks shorter, never long
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import wait
 from dataclasses import dataclass
 
 from tracer import CompiledScene, Rect
 from tracer import constants as C
 
+from .passes import CANCEL_POLL_S
 from .task import TileTask
 
 #: The probe renders a square of this many pixels a side (or the whole image, if smaller) at the
@@ -72,10 +75,18 @@ def plan_split(rays_per_sample: float, width: int, height: int, tile_size: int,
 
 
 def probe_split(backend, scene: CompiledScene, tile_size: int, largest_pass_spp: int,
-                max_rays: int, *, priority: int = 0, fairness: int = 0, share: str = "", job_id: str = "") -> Split:
-    """Run the probe on the pool (waiting for it) and plan the split from its rays."""
+                max_rays: int, *, priority: int = 0, fairness: int = 0, share: str = "", job_id: str = "",
+                cancel: threading.Event | None = None) -> Split | None:
+    """Run the probe on the pool (waiting for it) and plan the split from its rays; None once
+    cancel is set first (a stopping service's workers may never answer: the first task of a
+    fresh worker waits for its imports and kernel load)."""
     task = probe_task(scene, job_id)
-    result = backend.submit(task, priority=priority, fairness=fairness, share=share).result()
+    future = backend.submit(task, priority=priority, fairness=fairness, share=share)
+    while not wait([future], timeout=CANCEL_POLL_S).done:
+        if cancel is not None and cancel.is_set():
+            future.cancel()
+            return None
+    result = future.result()
     split = plan_split(result.rays / (task.rect.w * task.rect.h), scene.width, scene.height,
                        tile_size, largest_pass_spp, max_rays)
     pixels = task.rect.w * task.rect.h

@@ -69,7 +69,9 @@ class JobRunner:
         split = probe_split(self.manager.backend, compiled, rec.tile_size, s.pass_max_spp,
                             s.task_max_rays, priority=rec.priority,
                             fairness=self.manager.next_fairness(), share=self._share(rec),
-                            job_id=job.id)
+                            job_id=job.id, cancel=job.cancel)
+        if split is None:  # canceled or stopping: the passes below end at once, unsplit
+            return
         with job.lock:
             rec.split_tile_size, rec.split_pass_spp = split.tile_size, split.pass_spp_cap
             rec.rays_per_sample = split.rays_per_sample
