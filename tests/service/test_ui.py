@@ -80,10 +80,12 @@ def test_submit_watch_it_converge_and_finish(server, page):
     job_id = page.url.rsplit("/", 1)[1]
     expect(page.locator("#title")).to_have_text("ui room")
 
-    # The image appears after the first pass, at the scene's size.
+    # The image appears after the first pass, at the scene's size (on an empty kernel cache the
+    # first pass waits for the room's compile, which may queue behind the server's prewarm).
     image = page.locator("#image")
     expect(image).to_be_visible(timeout=JOB_TIMEOUT_MS)
-    page.wait_for_function("document.getElementById('image').naturalWidth === 32")
+    page.wait_for_function("document.getElementById('image').naturalWidth === 32",
+                           timeout=JOB_TIMEOUT_MS)
 
     expect(page.locator("#status .badge")).to_have_text("done", timeout=JOB_TIMEOUT_MS)
     expect(page.locator("#stats")).to_contain_text("spp (reached the requested samples per pixel)")
