@@ -109,8 +109,9 @@ def _texel(params, texels, t, x, y):
 @shared_kernel
 def texture_value(params, texels, t, u, v, checkerboard, image):
     """The texture t's RGB at (u, v); checkerboard / image: may the scene have that kind (the
-    kernel's feature flags). Called, not inlined: the same code for every textured variant,
-    compiled once; a lookup is a few hundred instructions beside a call's few."""
+    kernel's feature flags, typed as literals, so an absent kind's code is still deleted).
+    Called, not inlined: compiled once per combination of the two flags (at most three) for
+    every textured variant; a lookup is a few hundred instructions beside a call's few."""
     u = u * params[t, T_SCALE_U]
     v = v * params[t, T_SCALE_V]
     if checkerboard and (not image or params[t, T_KIND] == TEX_CHECKERBOARD):
