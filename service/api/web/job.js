@@ -6,7 +6,8 @@ import { drawConvergence } from "./plot.js";
 const jobId = decodeURIComponent(location.pathname.split("/").filter(Boolean).pop());
 const base = `/jobs/${encodeURIComponent(jobId)}`;
 const $ = (id) => document.getElementById(id);
-const img = $("image"), exposure = $("exposure"), denoise = $("denoise");
+let img = $("image");
+const exposure = $("exposure"), denoise = $("denoise");
 /** Exposure is a viewing preference: it stays when the page (or another job's) is reopened. */
 const EXPOSURE_KEY = "paintfarm.exposure";
 
@@ -30,23 +31,35 @@ function updatePngLink() {
   $("dl-png").download = `${jobId}.png`;
 }
 
+/** Retry a failed image load after this long (a busy server, a dropped connection). */
+const IMAGE_RETRY_MS = 1000;
+let imageRequest = 0;
+
 function loadImage() {
   if (!job || job.progress.passes_done < 1) return;
-  // Load off-screen and swap when decoded, so the picture never blanks between passes.
+  // Load off-screen and put that very element in the page once decoded: the picture never blanks
+  // between passes, and no second request (which could fail on its own) stands between the
+  // decoded image and the one shown. A load that finishes after a newer one started is dropped.
+  const request = ++imageRequest;
+  const passes = job.progress.passes_done;
   const next = new Image();
   const denoised = denoise.checked && Boolean(job.links.image_denoised_png);
-  const url = imageUrl(jobId, job.progress.passes_done, exposure.value, denoised);
+  const url = imageUrl(jobId, passes, exposure.value, denoised);
   next.onload = () => {
-    img.src = url;
-    img.hidden = false;
-    img.dataset.passes = String(job.progress.passes_done);
-    img.dataset.exposure = exposure.value;
-    img.dataset.denoised = String(denoised);
+    if (request !== imageRequest) return;
+    next.id = "image";
+    next.alt = img.alt;
+    next.dataset.passes = String(passes);
+    next.dataset.exposure = exposure.value;
+    next.dataset.denoised = String(denoised);
+    img.replaceWith(next);
+    img = next;
     $("denoised-mark").hidden = !denoised;
     $("image-placeholder").hidden = true;
   };
   next.onerror = () => {
-    if (!denoised) return;
+    if (request !== imageRequest) return;
+    if (!denoised) { setTimeout(() => { if (request === imageRequest) loadImage(); }, IMAGE_RETRY_MS); return; }
     denoise.checked = false;
     showError("job-error", "the denoised preview could not be made; showing the render");
     loadImage();
