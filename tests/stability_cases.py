@@ -152,6 +152,10 @@ def giant_sphere_walls(spp: int = 32, size: int = 32) -> list[Result]:
             walls.append({"type": "sphere", "center": list(c), "radius": big, "material": o["material"]})
         else:
             walls.append(o)
+    # A plane far outside the walls (never reached: the giant spheres close the room) gives the
+    # sphere room the plane room's feature set, so both render with one kernel.
+    walls.append({"type": "plane", "point": [0, -1e7, 0], "normal": [0, 1, 0],
+                  "material": spheres["objects"][0]["material"]})
     spheres["objects"] = walls
     a = render(parse_scene(spheres))
     b = render(parse_scene(planes))
@@ -308,7 +312,11 @@ def parallel_and_on_surface() -> list[Result]:
     # The camera sits exactly on the floor plane and on a sphere, looking along the floor.
     sc = scene([{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0], "material": diffuse},
                 {"type": "sphere", "center": [0, 1, 0], "radius": 1.0, "material": diffuse},
-                {"type": "sphere", "center": [0, 0, -10], "radius": 3.0, "material": lamp}],
+                {"type": "sphere", "center": [0, 0, -10], "radius": 3.0, "material": lamp},
+                # A mirror and a glass sphere give the scene the room's feature set (one kernel
+                # for both); what is checked is the plane and the sphere the camera sits on.
+                {"type": "sphere", "center": [4, 1, -8], "radius": 1.0, "material": {"type": "mirror"}},
+                {"type": "sphere", "center": [-4, 1, -8], "radius": 1.0, "material": {"type": "glass"}}],
                camera={"position": [0, 0, 0], "look_at": [0, 0, -1]}, spp=8)
     f = render(sc)
     ok = math.isinf(t) and math.isinf(t_on) and f.invalid == 0 and bool(np.isfinite(f.image()).all())

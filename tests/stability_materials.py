@@ -1,6 +1,8 @@
-"""Stiff and extreme cases of conductors, rough glass and textures (issue 17), in the form of
+"""Stiff and extreme cases of conductors, rough glass and textures, in the form of
 tests/stability_cases.py (which lists them). Every scene here carries the same far-away pads
-(outside the closed emitter, never reached), so all of them compile one kernel variant."""
+(outside the closed emitter, never reached), so all of them compile one kernel variant: the
+one of tests/tracer/test_materials_render.py and the example course's metals
+(examples/course/oscar.json), which the pads' plane completes."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,6 +18,9 @@ PADS = [{"type": "sphere", "center": [1000.0 + 10 * i, 0, 0], "radius": 1.0, "ma
         for i, m in enumerate([{"type": "conductor", "roughness": 0.5},
                                {"type": "glass", "roughness": 0.5}, {"type": "glass"},
                                {"type": "diffuse", "albedo": {"texture": "checkerboard"}}])]
+#: A plane far below the closed emitter (radius 50, scaled with it): never reached either.
+PAD_PLANE = {"type": "plane", "point": [0, -1e4, 0], "normal": [0, 1, 0],
+             "material": {"type": "diffuse", "albedo": 0.5}}
 NARROW = {"position": [0, 0, 0], "look_at": [0, 0, -1], "fov": 1.0}
 
 
@@ -27,10 +32,14 @@ def _result():
 def _enclosed(objects, enclosure=None, spp=32, size=16, camera=None, scale=1.0):
     """objects inside a closed emitting sphere of radius 50 (scaled by scale, with the camera)."""
     enc = enclosure or {"type": "diffuse", "albedo": 0.0, "emission": LE}
-    objs = [{"type": "sphere", "center": [0, 0, 0], "radius": 50.0, "material": enc}, *objects, *PADS]
+    objs = [{"type": "sphere", "center": [0, 0, 0], "radius": 50.0, "material": enc}, *objects, *PADS,
+            PAD_PLANE]
     data = scene(objs, camera=camera, width=size, height=size, spp=spp, sampler="random")
     d = data.model_dump(mode="json", exclude_none=True)
     for o in d["objects"]:
+        if o["type"] == "plane":
+            o["point"] = [c * scale for c in o["point"]]
+            continue
         o["center"] = [c * scale for c in o["center"]]
         o["radius"] *= scale
     if camera:

@@ -40,7 +40,10 @@ class Server:
         self.url = f"http://127.0.0.1:{self.port}"
         self.data_dir = data_dir
         self.workers = workers
-        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        # No prewarm unless a test asks: it compiles all six built-in scenes' kernels, two of
+        # which no test renders (test_prewarm.py checks what the prewarm does).
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", "PAINTFARM_PREWARM": "false",
+                    **(env or {})}
         self.cluster = cluster
         self.log_level = log_level
         self.proc = None

@@ -19,7 +19,7 @@ expect = sync_api.expect
 CHROMIUM = os.environ.get("PAINTFARM_CHROMIUM", "/usr/bin/chromium")
 #: A laptop screen.
 VIEWPORT = {"width": 1366, "height": 768}
-#: How long a tiny job may take on 2 busy cores (the kernel is compiled by the server's prewarm).
+#: How long a tiny job may take on 2 busy cores (on an empty kernel cache, its compile included).
 JOB_TIMEOUT_MS = 120_000
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(),
@@ -81,7 +81,7 @@ def test_submit_watch_it_converge_and_finish(server, page):
     expect(page.locator("#title")).to_have_text("ui room")
 
     # The image appears after the first pass, at the scene's size (on an empty kernel cache the
-    # first pass waits for the room's compile, which may queue behind the server's prewarm).
+    # first pass waits for the room's compile).
     image = page.locator("#image")
     expect(image).to_be_visible(timeout=JOB_TIMEOUT_MS)
     page.wait_for_function("document.getElementById('image').naturalWidth === 32",
