@@ -21,6 +21,9 @@ from tracer import read_image
 
 #: A small budget so the example course renders in seconds.
 BUDGET = ["--spp", "8", "--size", "48x48", "--workers", "2", "--quiet"]
+#: The same budget on one worker process (the reruns: the same bits, and one process's start
+#: and kernel loads fewer).
+ONE_WORKER = [*BUDGET[:-2], "1", "--quiet"]
 VALID = {"ada", "bjørn", "chen", "jo", "kofi", "lena", "nora", "oscar"}  # lena: a mesh from an OBJ file;
 # kofi: a sky map; nora: a textured OBJ (vt, a PNG texture, a checkerboard floor); oscar: conductors, rough glass
 
@@ -75,20 +78,21 @@ def test_cli_batch_renders_the_course_and_writes_every_report_file(cli_course, t
     html = (out / "index.html").read_text()
     assert "bjørn" in html and "scene: the scene file is empty" in html
 
-    # A rerun of the batch, and of one submission alone, give the same bits (regrades).
+    # A rerun of the batch, and of one submission alone, give the same bits (regrades), on one
+    # worker where the first run had two.
     again = tmp_path / "again"
-    paintfarm("batch", str(COURSE), "-o", str(again), *BUDGET, "--seed", "3")
+    paintfarm("batch", str(COURSE), "-o", str(again), *ONE_WORKER, "--seed", "3")
     one = tmp_path / "one"
     (one / "in").mkdir(parents=True)
     shutil.copy(COURSE / "jo.json", one / "in" / "jo.json")
-    paintfarm("batch", str(one / "in"), "-o", str(one / "out"), *BUDGET, "--seed", "3")
+    paintfarm("batch", str(one / "in"), "-o", str(one / "out"), *ONE_WORKER, "--seed", "3")
     for student in VALID:
         assert np.array_equal(read_image(out / student / "image.exr"),
                               read_image(again / student / "image.exr")), student
     assert np.array_equal(read_image(out / "jo" / "image.exr"),
                           read_image(one / "out" / "jo" / "image.exr"))
     other_seed = tmp_path / "seed4"
-    paintfarm("batch", str(one / "in"), "-o", str(other_seed), *BUDGET, "--seed", "4")
+    paintfarm("batch", str(one / "in"), "-o", str(other_seed), *ONE_WORKER, "--seed", "4")
     assert not np.array_equal(read_image(out / "jo" / "image.exr"),
                               read_image(other_seed / "jo" / "image.exr"))
 
