@@ -15,6 +15,13 @@ The copied IR has the same statements, variables and control flow, so the code N
 is the same: tests/tracer/test_kernel_variants.py checks every feature's image against images
 rendered before this change, bit for bit.
 
+A second saving: Numba runs a helper's untyped passes (bytecode to IR, with its own helpers
+inlined into it) afresh at every call site it inlines, though the result depends only on the
+helper: ``run_untyped_passes`` is kept per helper (and typing and target context) and reused,
+the IR copied before each inline as before. In the room's kernel 49 of 94 such runs were
+repeats; compiles took 4-10% less (the room 12.5 -> 11.2 s, the textured OBJ 25.1/22.1 ->
+23.5/21.4 s, the metals 26.7/25.5 -> 25.0/24.7 s CPU, alternating runs), same bits.
+
 Checked against Numba 0.68.1 (pyproject.toml allows 0.60 to 0.69): where a Numba release names
 what is patched here otherwise, ``install`` leaves Numba as it is (slower compiles, same code),
 and tests/tracer/test_inlining.py fails so that nobody loses the minutes unknowingly.
@@ -70,4 +77,27 @@ def install() -> bool:
     inline_ir._paintfarm_shared_memo = True
     inline_closurecall.copy = _CopyWithSharedBlockMemo(ir.Block)
     worker.inline_ir = inline_ir
+    _keep_untyped_ir(worker)
     return True
+
+
+def _keep_untyped_ir(worker) -> None:
+    """InlineWorker.run_untyped_passes once per (helper, SSA or not, contexts, compile flags).
+    Its result is only read: inline_ir copies the callee's IR before it changes anything."""
+    original = getattr(worker, "run_untyped_passes", None)
+    if original is None or getattr(original, "_paintfarm_kept", False):
+        return
+    kept: dict = {}
+
+    @functools.wraps(original)
+    def run_untyped_passes(self, func, enable_ssa=False):
+        flags = self.flags.values() if self.flags is not None else {}
+        key = (func, enable_ssa, id(self.typingctx), id(self.targetctx),
+               tuple(sorted((k, repr(v)) for k, v in flags.items() if k != "enable_ssa")))
+        found = kept.get(key)
+        if found is None:
+            found = kept[key] = original(self, func, enable_ssa)
+        return found
+
+    run_untyped_passes._paintfarm_kept = True
+    worker.run_untyped_passes = run_untyped_passes
