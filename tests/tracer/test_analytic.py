@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import furnace, render, scene, zscore
+from tracer import compile_scene, load_scene
 from tracer.kernels.bsdf import fresnel_exact, fresnel_schlick
 
 EMITTER = {"type": "diffuse", "albedo": 0.0, "emission": [2.0, 3.0, 5.0]}
@@ -71,7 +72,11 @@ def test_mirror_room_of_lights_is_exact():
     # A mirror of albedo a in front of a uniform emitter: every pixel is Le (1 + a)? No: a ray that
     # hits the mirror sees Le * a, one that misses sees Le.
     mirror = {"type": "mirror", "albedo": 0.5}
+    # The glass sphere outside the emitter is never reached: it gives the scene the room's
+    # feature set, so the test session compiles one kernel fewer.
     sc = scene([{"type": "sphere", "center": [0, 0, 0], "radius": 50.0, "material": EMITTER},
-                {"type": "plane", "point": [0, 0, -5], "normal": [0, 0, 1], "material": mirror}])
+                {"type": "plane", "point": [0, 0, -5], "normal": [0, 0, 1], "material": mirror},
+                {"type": "sphere", "center": [1000, 0, 0], "radius": 1.0, "material": {"type": "glass"}}])
+    assert compile_scene(sc).features.tag() == compile_scene(load_scene("smallpaint.json")).features.tag()
     img = render(sc).image()
     np.testing.assert_allclose(img, np.broadcast_to([1.0, 1.5, 2.5], img.shape), rtol=1e-12)
