@@ -210,3 +210,9 @@ EMBREE_MIN_EDGE_REL = 2.0 ** -20
 #: leave its normal range (Embree drops coordinates above ~1.8e18 without an error).
 EMBREE_MIN_EXTENT = 2.0 ** -60
 EMBREE_MAX_EXTENT = 2.0 ** 60
+
+# --- Compiling --------------------------------------------------------------------------------
+#: Helpers' untyped IR kept by the inliner (tracer/kernels/inlining.py) per process, least
+#: recently used dropped first: a variant needs ~50 (the room 45), most of them shared with every
+#: other variant; a long-lived compile process keeps the last several variants' and no more.
+UNTYPED_IR_KEPT = 512

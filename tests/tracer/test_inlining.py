@@ -43,3 +43,32 @@ def test_nested_inlined_helpers_compute_what_python_does():
     expected_b = 2 * 0.5 * len(values)
     a, b = _caller(values)
     assert abs(a - expected_a) < 1e-12 and b == expected_b
+
+
+def test_kept_untyped_ir_is_reused_and_bounded(monkeypatch):
+    """A helper inlined at several call sites has its untyped IR made once; the kept IR never
+    grows past UNTYPED_IR_KEPT (least recently used dropped first)."""
+    from numba.core import inline_closurecall
+    kept = inline_closurecall.InlineWorker.run_untyped_passes._paintfarm_kept_ir
+    bound = len(kept) + 3  # room for this test's helpers, not for every one of them twice
+    monkeypatch.setattr(inlining, "UNTYPED_IR_KEPT", bound)
+
+    @njit(inline="always")
+    def _double(x):
+        return 2.0 * x
+
+    @njit
+    def _four_sites(x):
+        return _double(x) + _double(x + 1.0) + _double(x + 2.0) + _double(x + 3.0)
+
+    assert _four_sites(1.0) == 2.0 * (1.0 + 2.0 + 3.0 + 4.0)
+    assert sum(1 for key in kept if key[0] is _double.py_func) == 1
+    assert len(kept) <= bound
+    monkeypatch.setattr(inlining, "UNTYPED_IR_KEPT", 1)
+
+    @njit
+    def _two_helpers(x):
+        return _double(x) + _clamped_sum(np.array([x]), 0.0, 1.0)
+
+    assert _two_helpers(0.5) == 1.5
+    assert len(kept) == 1

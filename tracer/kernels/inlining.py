@@ -31,6 +31,9 @@ from __future__ import annotations
 import copy
 import functools
 import threading
+from collections import OrderedDict
+
+from ..constants import UNTYPED_IR_KEPT
 
 _state = threading.local()  # the memo of the inline_ir call running on this thread, if any
 
@@ -87,7 +90,7 @@ def _keep_untyped_ir(worker) -> None:
     original = getattr(worker, "run_untyped_passes", None)
     if original is None or getattr(original, "_paintfarm_kept", False):
         return
-    kept: dict = {}
+    kept: OrderedDict = OrderedDict()
 
     @functools.wraps(original)
     def run_untyped_passes(self, func, enable_ssa=False):
@@ -97,7 +100,12 @@ def _keep_untyped_ir(worker) -> None:
         found = kept.get(key)
         if found is None:
             found = kept[key] = original(self, func, enable_ssa)
+            while len(kept) > UNTYPED_IR_KEPT:
+                kept.popitem(last=False)
+        else:
+            kept.move_to_end(key)
         return found
 
     run_untyped_passes._paintfarm_kept = True
+    run_untyped_passes._paintfarm_kept_ir = kept  # what tests/tracer/test_inlining.py inspects
     worker.run_untyped_passes = run_untyped_passes
