@@ -9,7 +9,7 @@ def test_the_patch_is_installed_with_this_numba():
     from numba.core import inline_closurecall
     assert inlining.install()
     assert getattr(inline_closurecall.InlineWorker.inline_ir, "_paintfarm_shared_memo", False)
-    assert getattr(inline_closurecall.InlineWorker.run_untyped_passes, "_paintfarm_kept", False)
+    assert hasattr(inline_closurecall.InlineWorker.run_untyped_passes, "_paintfarm_kept_ir")
 
 
 @njit(inline="always")

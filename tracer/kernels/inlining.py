@@ -88,7 +88,7 @@ def _keep_untyped_ir(worker) -> None:
     """InlineWorker.run_untyped_passes once per (helper, SSA or not, contexts, compile flags).
     Its result is only read: inline_ir copies the callee's IR before it changes anything."""
     original = getattr(worker, "run_untyped_passes", None)
-    if original is None or getattr(original, "_paintfarm_kept", False):
+    if original is None or hasattr(original, "_paintfarm_kept_ir"):
         return
     kept: OrderedDict = OrderedDict()
 
@@ -106,6 +106,5 @@ def _keep_untyped_ir(worker) -> None:
             kept.move_to_end(key)
         return found
 
-    run_untyped_passes._paintfarm_kept = True
-    run_untyped_passes._paintfarm_kept_ir = kept  # what tests/tracer/test_inlining.py inspects
+    run_untyped_passes._paintfarm_kept_ir = kept  # marks the patch; tests/tracer/test_inlining.py reads it
     worker.run_untyped_passes = run_untyped_passes
