@@ -20,7 +20,7 @@ WARNED = room(8, 8, spp=1, russian_roulette={"mode": "fixed", "start_depth": 5,
                                              "stop_probability": 0.1})
 WARNED["materials"]["wall"]["albedo"] = [0.98, 0.98, 0.98]
 #: Jobs stay queued: nothing renders, no kernel compiles, the test measures the request path.
-QUEUE_ONLY = {"PAINTFARM_MAX_RUNNING_JOBS": "0", "PAINTFARM_PREWARM": "false"}
+QUEUE_ONLY = {"PAINTFARM_MAX_RUNNING_JOBS": "0"}
 
 
 def _record(i: int) -> JobRecord:

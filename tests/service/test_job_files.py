@@ -26,8 +26,7 @@ from tracer import read_image
 NORA = ROOT / "examples" / "course" / "nora"
 #: Caps small enough to break with little data (the defaults are in service/config.py).
 CAPS = {"PAINTFARM_JOB_MAX_FILES": "6", "PAINTFARM_JOB_MAX_FILE_BYTES": str(2 << 20),
-        "PAINTFARM_JOB_MAX_TOTAL_BYTES": str(3 << 20), "PAINTFARM_JOB_MAX_UPLOAD_BYTES": str(4 << 20),
-        "PAINTFARM_PREWARM": "false"}
+        "PAINTFARM_JOB_MAX_TOTAL_BYTES": str(3 << 20), "PAINTFARM_JOB_MAX_UPLOAD_BYTES": str(4 << 20)}
 
 
 def textured_folder(dest: Path, size=24, spp=4, extra: dict | None = None) -> Path:
@@ -229,7 +228,7 @@ def test_hostile_uploads_get_the_field_and_the_rule(capped, tmp_path):
 def test_restart_mid_job_resumes_with_the_same_bytes(tmp_path):
     folder = textured_folder(tmp_path / "nora", size=32, spp=256)
     expected = cli_render(folder, tmp_path / "cli.exr")
-    server = Server(tmp_path / "data", env={"PAINTFARM_PREWARM": "false"})
+    server = Server(tmp_path / "data")
     server.start()
     try:
         with server.client() as c:

@@ -88,8 +88,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="re
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_service_stopped_mid_compile_leaves_no_process(make_server, tmp_path, sig):
     # An empty kernel cache: the job's kernel must compile, in a compile process of its own.
-    server = make_server(env={"PAINTFARM_CACHE_DIR": str(tmp_path / "empty-cache"),
-                              "PAINTFARM_PREWARM": "0"})
+    server = make_server(env={"PAINTFARM_CACHE_DIR": str(tmp_path / "empty-cache")})
     with server.client() as c:
         job = c.post("/jobs", json={"scene": room(16, 16, spp=4)}).json()
         wait_job(c, job["id"], until=("running",))

@@ -51,8 +51,7 @@ phases.coverage.enabled = false
 def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
     """Both modes: tokens off (the loopback default) declares no security and needs none; tokens
     on declares it on every route and ignored_auth checks that each route enforces it."""
-    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
-                                         "PAINTFARM_PREWARM": "false"})
+    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0"})
     auth, config = [], []
     if tokens == "on":
         staff = token(server.data_dir, "add", "fuzz", "--role", "staff")
@@ -81,8 +80,7 @@ def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
 
 
 def test_openapi_declares_security_only_when_tokens_are_on(make_server):
-    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0",
-                                         "PAINTFARM_PREWARM": "false"})
+    server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0"})
     doc = httpx.get(f"{server.url}/openapi.json").json()
     assert "securitySchemes" not in doc.get("components", {})
     ops = [op for path in doc["paths"].values() for op in path.values()]
