@@ -4,14 +4,16 @@
   engines and the worker pool's supervisor share one GIL; a thread that wakes waits at most
   this long for one that computes.
 - Pauses of the cyclic garbage collector. A full (generation 2) collection walks every tracked
-  object while holding the GIL, and the service holds many: a job's record, scene and model
-  are about 160 objects, so with 2,000 jobs queued a full collection stops every request for
-  about 0.3-0.4 s (it happens each time the heap grows by a quarter: four times while a burst
-  of 2,000 POSTs lands). After each full collection the survivors are frozen (gc.freeze: moved
-  to a generation the collector does not walk), so the next one walks only what is newer.
-  Frozen objects are still freed by reference counting, which is how records, scenes and jobs
-  go; only a reference cycle formed among them later would wait, so every GC_UNFREEZE_S the
-  freeze is lifted and the next full collection walks everything once.
+  object while holding the GIL, and the service holds one job per POST. Two things keep those
+  pauses short. A queued job is few objects (about 13: its scene is one string,
+  service.jobs.records.SceneText, and its model is made when it starts); as dicts, lists,
+  models and threading objects it was about 130, and the full collections of a burst of
+  POSTs at 200/s then paused every request for 35-60 ms every ~2.5 s, the tail of POST /jobs.
+  And after each full collection the survivors are frozen (gc.freeze: moved to a generation
+  the collector does not walk), so the next one walks only what is newer. Frozen objects are
+  still freed by reference counting, which is how records, scenes and jobs go; only a
+  reference cycle formed among them later would wait, so every GC_UNFREEZE_S the freeze is
+  lifted and the next full collection walks everything once.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Who hears that a job changed: threads that wait on one job, event streams (coroutines) that
-wait on one job without holding a thread, and listeners of every change (the list-wide stream,
+"""Who hears that a job changed: event streams (coroutines) that wait on one job without
+holding a thread, and listeners of every change (the list-wide stream,
 batches watching their jobs)."""
 from __future__ import annotations
 
@@ -45,19 +45,13 @@ class ChangeFeed:
         """The job's record or film changed: wake whoever waits on it, then every listener."""
         with job.updated:
             job.version += 1
-            job.updated.notify_all()
-            waiters, job.waiters = job.waiters, []
+            waiters, job.waiters = job.waiters, ()
         for loop, future in waiters:
             try:
                 loop.call_soon_threadsafe(_wake, future)
             except RuntimeError:  # that loop is closed: its stream is gone
                 pass
         self.bump()
-
-    def wait_for_change(self, job, version: int, timeout: float) -> int:
-        with job.updated:
-            job.updated.wait_for(lambda: job.version != version, timeout=timeout)
-            return job.version
 
     async def changed(self, job, version: int, timeout: float) -> int:
         """The job's version once it differs from version, or after timeout: without holding a
@@ -67,11 +61,10 @@ class ChangeFeed:
         with job.updated:
             if job.version != version:
                 return job.version
-            job.waiters.append(waiter)
+            job.waiters = (*job.waiters, waiter)
         try:
             await asyncio.wait({waiter[1]}, timeout=timeout)
         finally:
             with job.updated:
-                if waiter in job.waiters:
-                    job.waiters.remove(waiter)
+                job.waiters = tuple(w for w in job.waiters if w is not waiter)
         return job.version

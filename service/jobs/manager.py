@@ -18,7 +18,7 @@ import logging
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from workers.compiler import KernelCompiler
 
 from service.config import Settings
 from service.jobs.changes import ChangeFeed
-from service.jobs.records import ACTIVE, FINISHED, JobRecord, JobStatus, StopReason
+from service.jobs.records import ACTIVE, FINISHED, JobRecord, JobStatus, SceneText, StopReason
 from service.jobs import recovery
 from service.jobs.runner import JobRunner, eta_seconds
 from service.jobs.scene_warnings import SceneWarnings
@@ -49,11 +49,33 @@ class JobConflict(RuntimeError):
     pass
 
 
-@dataclass
+class CancelFlag:
+    """Set once to stop a job; the pass engine polls it (is_set) between tiles. Not a
+    threading.Event: nothing waits on it, and an Event is nine objects the garbage collector
+    walks for every job the service holds (a flag is one)."""
+    __slots__ = ("_set",)
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+
+@dataclass(eq=False)
 class Job:
     record: JobRecord
-    scene: Scene
-    cancel: threading.Event = field(default_factory=threading.Event)
+    #: The scene's model, given when the job is made (see keep_scene).
+    scene_model: InitVar[Scene]
+    #: Keep the model from the start: for a scene with files (they would be read again);
+    #: otherwise a queued job holds only its record's scene text and makes the model when it
+    #: starts (Job.scene): the models of thousands of queued jobs are what the garbage
+    #: collector would walk (service.jobs.records.SceneText).
+    keep_scene: InitVar[bool] = True
+    cancel: CancelFlag = field(default_factory=CancelFlag)
     lock: threading.Lock = field(default_factory=threading.Lock)
     film: Film | None = None
     tiles_done: int = 0
@@ -65,15 +87,48 @@ class Job:
     #: Held while an image of the job is encoded (not job.lock: a pass landing must not wait
     #: behind an encode, or the pass engine stops handing out tiles for that long).
     encode_lock: threading.Lock = field(default_factory=threading.Lock)
-    updated: threading.Condition = field(default_factory=threading.Condition)
-    #: (event loop, future) of async watchers (event streams), woken at the next change.
-    waiters: list = field(default_factory=list)
+    #: Held to change version and waiters together (service.jobs.changes).
+    updated: threading.Lock = field(default_factory=threading.Lock)
+    #: (event loop, future) of async watchers (event streams), woken at the next change; a
+    #: tuple, replaced whole, so a job nobody watches holds no list.
+    waiters: tuple = ()
     #: Whether a compile of the scene has put its warnings into the record
     #: (service.jobs.scene_warnings).
     warnings_checked: bool = False
     #: False from the moment a new job is counted (quotas see it) until its record is committed:
     #: the dispatcher starts only committed jobs.
     admitted: bool = True
+    #: The image's width x height, known without the model (the views show progress by it).
+    pixels: int = field(init=False)
+    _scene: Scene | None = field(init=False, repr=False)
+
+    def __post_init__(self, scene_model: Scene, keep_scene: bool) -> None:
+        self.pixels = scene_model.render.width * scene_model.render.height
+        self._scene = scene_model if keep_scene else None
+
+    @property
+    def scene(self) -> Scene:
+        """The scene's model, made from the record's text the first time it is needed (when
+        the job starts, or something asks of a finished one) and kept until it finishes."""
+        if self._scene is None:
+            self._scene = self.parse_scene()
+        return self._scene
+
+    def parse_scene(self) -> Scene:
+        """The scene's model, kept if there is one, else made afresh from the record's text
+        (as a restart does) without keeping it."""
+        if self._scene is not None:
+            return self._scene
+        rec = self.record
+        data = rec.scene.as_dict()
+        if rec.scene_dir:
+            return parse_scene(data, base_dir=Path(rec.scene_dir))
+        return Scene.model_validate(data)
+
+    def release_scene(self) -> None:
+        """Drop the model of a finished job whose scene has no files: the text makes it again."""
+        if not self.record.scene_dir:
+            self._scene = None
 
     @property
     def id(self) -> str:
@@ -148,8 +203,9 @@ class JobManager:
         scene_error = None
         try:
             scene_dir = record.scene_dir
-            scene = (parse_scene(record.scene, base_dir=Path(scene_dir)) if scene_dir
-                     else Scene.model_validate(record.scene))
+            data = record.scene.as_dict()
+            scene = (parse_scene(data, base_dir=Path(scene_dir)) if scene_dir
+                     else Scene.model_validate(data))
         except Exception as err:
             scene, scene_error = Scene(), f"cannot restore the job's scene: {err}"
         if scene_error is None and record.status in ACTIVE:
@@ -158,7 +214,8 @@ class JobManager:
             changed = recovery.scene_files_problem(record)
             if changed:
                 scene_error = f"cannot restore the job's scene: {changed}"
-        job = Job(record, scene)
+        job = Job(record, scene, keep_scene=(scene_error is not None or record.status in ACTIVE
+                                       or bool(record.scene_dir)))
         if record.status in ACTIVE:
             record.status = JobStatus.queued
         film, problem = recovery.check_film(record, self.store.film_path(job.id),
@@ -207,13 +264,14 @@ class JobManager:
         now = _now()
         record = JobRecord(
             id=job_id or uuid.uuid4().hex[:16], name=name or scene.name, owner=owner,
-            priority=priority, created_at=now, updated_at=now, scene=scene.model_dump(mode="json"),
+            priority=priority, created_at=now, updated_at=now, scene=SceneText(scene.model_dump_json()),
             tile_size=tile_size or self.settings.default_tile_size, time_limit_s=time_limit_s,
             target_error=target_error, adaptive=adaptive, spp_target=spp, passes_total=len(self.pass_schedule(spp)),
             warnings=warnings or [], scene_dir=scene_dir, core_seconds_limit=core_seconds_limit,
             share=share,
             scene_files=recovery.scene_checksums(scene_dir) if scene_dir else {})
-        job = Job(record, scene, warnings_checked=not find_warnings, admitted=False)
+        job = Job(record, scene, keep_scene=scene_dir is not None,
+                  warnings_checked=not find_warnings, admitted=False)
         with self._admission:
             if job_id is not None:
                 with self._lock:
@@ -327,9 +385,6 @@ class JobManager:
     def remove_listener(self, callback) -> None:
         self.feed.remove_listener(callback)
 
-    def wait_for_change(self, job: Job, version: int, timeout: float) -> int:
-        return self.feed.wait_for_change(job, version, timeout)
-
     async def changed(self, job: Job, version: int, timeout: float) -> int:
         return await self.feed.changed(job, version, timeout)
 
@@ -397,6 +452,7 @@ class JobManager:
     def finish(self, job: Job, status: JobStatus, reason: StopReason, error: str | None = None) -> None:
         rec = job.record
         rec.status, rec.stop_reason, rec.error, rec.finished_at = status, reason, error, _now()
+        job.release_scene()
         self.notify(job, persist=True)
 
     @property

@@ -3,10 +3,12 @@
 drift apart. Records written before a field existed load with that field's default."""
 from __future__ import annotations
 
+import hashlib
+import json
 from enum import Enum
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, WithJsonSchema
 
 
 class _Word(str, Enum):
@@ -19,6 +21,57 @@ class _Word(str, Enum):
 
     def __format__(self, spec: str) -> str:
         return format(self.value, spec)
+
+
+class SceneText:
+    """A job's scene, as validated (defaults filled in), held as its JSON text.
+
+    Why text and not the dict it stands for: the service keeps every job in memory, and the
+    cyclic garbage collector walks every container object each full collection, holding the
+    GIL. A scene as dicts and lists is ~45 such objects (the room), the scene's model ~60 more;
+    a burst of POSTs queues thousands of jobs, so their scenes made most of what the collector
+    walked (service.api.runtime) and its pauses the tail of POST /jobs. A string is not walked.
+    The text is what the record persists, verbatim (JobRecord.to_json), and what
+    GET /jobs/{id}/scene.json answers; as_dict() parses it for the few who need the tree."""
+    __slots__ = ("text",)
+
+    def __init__(self, text: str):
+        self.text = text
+
+    @classmethod
+    def of(cls, value) -> "SceneText":
+        """From a record's JSON (a dict) or a scene's JSON text."""
+        if isinstance(value, SceneText):
+            return value
+        if isinstance(value, str):
+            return cls(value)
+        if isinstance(value, dict):
+            return cls(json.dumps(value, separators=(",", ":")))
+        raise ValueError("scene: must be a JSON object")
+
+    def as_dict(self) -> dict[str, Any]:
+        return json.loads(self.text)
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the text: the same scene gives the same text (the model's field order)."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, SceneText) and other.text == self.text
+
+    def __hash__(self) -> int:
+        return hash(self.text)
+
+    def __repr__(self) -> str:
+        return f"SceneText({self.text[:60]!r}{'...' if len(self.text) > 60 else ''})"
+
+
+#: The record's scene field: a JSON object to the outside (the store, model_dump, schemas), one
+#: SceneText inside.
+SceneField = Annotated[SceneText, PlainValidator(SceneText.of),
+                       PlainSerializer(SceneText.as_dict, return_type=dict[str, Any]),
+                       WithJsonSchema({"type": "object"})]
 
 
 class JobStatus(_Word):
@@ -66,7 +119,7 @@ class JobRecord(BaseModel):
     started_at: float | None = None
     finished_at: float | None = None
     updated_at: float
-    scene: dict[str, Any]
+    scene: SceneField
     tile_size: int
     time_limit_s: float | None = None
     #: Budget of core-seconds (the CPU time of the job's own tiles): a batch's time budget, the
@@ -105,6 +158,12 @@ class JobRecord(BaseModel):
     stop_reason: StopReason | None = None
     warnings: list[str] = []
     convergence: list[ConvergencePoint] = []
+    def to_json(self) -> str:
+        """The record as JSON, for the store: the scene's text spliced in as it is, not parsed
+        and written again at every save (a record is saved after every pass)."""
+        rest = self.model_dump_json(exclude={"scene"})
+        return f'{rest[:-1]},"scene":{self.scene.text}}}'
+
     @property
     def samples_adaptively(self) -> bool:
         """The adaptive option resolved: a job with a time limit or a target error spends its

@@ -15,8 +15,6 @@ a repeated scene costs a hash, not a compile.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import queue
 import threading
 from collections import OrderedDict
@@ -24,10 +22,7 @@ from collections import OrderedDict
 from tracer import compile_scene
 
 from service.config import SCENE_WARNINGS_CACHE
-
-
-def scene_digest(scene_json: dict) -> str:
-    return hashlib.sha256(json.dumps(scene_json, sort_keys=True).encode()).hexdigest()
+from service.jobs.records import SceneText
 
 
 class SceneWarnings:
@@ -47,10 +42,10 @@ class SceneWarnings:
     def stop(self) -> None:
         self._queue.put(None)
 
-    def remember(self, scene_json: dict, warnings) -> None:
+    def remember(self, scene: SceneText, warnings) -> None:
         """What a compile of this scene warned about (the runner's compile tells it too)."""
         with self._cache_lock:
-            key = scene_digest(scene_json)
+            key = scene.digest
             self._cache[key] = tuple(warnings)
             self._cache.move_to_end(key)
             while len(self._cache) > SCENE_WARNINGS_CACHE:
@@ -68,10 +63,10 @@ class SceneWarnings:
             if job.warnings_checked or self.manager.stopping:
                 continue
             try:
-                key = scene_digest(job.record.scene)
+                key = job.record.scene.digest
                 found = self._known(key)
-                if found is None:
-                    found = compile_scene(job.scene).warnings
+                if found is None:  # the model made for this compile is not kept by the job
+                    found = compile_scene(job.parse_scene()).warnings
                     self.remember(job.record.scene, found)
             except Exception:  # the job's own compile, when it starts, reports the error
                 continue

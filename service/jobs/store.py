@@ -157,7 +157,7 @@ class Store:
         self._write(
             "INSERT INTO jobs (id, status, created_at, record) VALUES (?, ?, ?, ?) "
             "ON CONFLICT(id) DO UPDATE SET status = excluded.status, record = excluded.record",
-            (record.id, record.status.value, record.created_at, record.model_dump_json()))
+            (record.id, record.status.value, record.created_at, record.to_json()))
 
     def load_all(self) -> list[JobRecord]:
         """Every readable record, oldest first; a record that cannot be read is left out (and

@@ -64,7 +64,7 @@ class JobView(JobSummary):
 
 def _fields(job: Job) -> dict:
     rec = job.record
-    pixels = job.scene.render.width * job.scene.render.height
+    pixels = job.pixels
     running = job.status == JobStatus.running
     tiles_done = job.tiles_done if running else 0
     tiles_total = job.tiles_total if running else 0

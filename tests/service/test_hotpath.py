@@ -2,6 +2,7 @@
 the request path, and a job accepted with 202 survives a kill -9 of the service."""
 from __future__ import annotations
 
+import json
 import sqlite3
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -196,3 +197,50 @@ print("ok")
                          timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
     assert "leaked" not in out.stderr  # extension modules' exit checks see everything freed
+
+
+def test_a_queued_job_holds_few_objects_for_the_collector(tmp_path):
+    """What a full collection walks grows with the jobs queued (service.api.runtime): a queued
+    job's scene is one string (SceneText) and its model is made when it starts, so each job
+    adds a few container objects, not the ~130 of a scene's dicts, lists and models."""
+    import gc
+
+    from fastapi.testclient import TestClient
+
+    from service.api.app import create_app
+    from service.config import Settings
+
+    settings = Settings(workers=1, prewarm=False, max_running_jobs=0, data_dir=tmp_path)
+    body = {"scene": room(8, 8, spp=1)}
+    with TestClient(create_app(settings)) as c:
+        for _ in range(20):  # the route's, the store's and the warnings cache's first objects
+            assert c.post("/jobs", json=body).status_code == 202
+        gc.collect()
+        before = len(gc.get_objects())
+        n = 200
+        ids = [c.post("/jobs", json=body).json()["id"] for _ in range(n)]
+        gc.collect()
+        per_job = (len(gc.get_objects()) - before) / n
+        assert per_job < 25, per_job
+        # The scene is all there: what GET scene.json answers is the validated scene.
+        scene = c.get(f"/jobs/{ids[-1]}/scene.json").json()
+        assert scene["render"]["width"] == 8 and len(scene["objects"]) == len(body["scene"]["objects"])
+        assert c.get(f"/jobs/{ids[-1]}").json()["status"] == "queued"
+
+
+def test_a_record_keeps_its_scene_text_verbatim_through_the_store(tmp_path):
+    from service.jobs.records import SceneText
+    from tracer import parse_scene
+
+    scene = parse_scene(room(8, 8, spp=1))
+    record = _record(1).model_copy(update={"scene": SceneText(scene.model_dump_json())})
+    assert json.loads(record.to_json()) == json.loads(record.model_dump_json())
+    assert record.model_dump()["scene"] == scene.model_dump(mode="json")
+    store = Store(tmp_path)
+    store.save(record)
+    store.close()
+    again = Store(tmp_path)
+    (loaded,) = again.load_all()
+    again.close()
+    assert loaded.scene.as_dict() == scene.model_dump(mode="json")
+    assert type(parse_scene(loaded.scene.as_dict())).model_validate(loaded.scene.as_dict()) == scene

@@ -196,7 +196,7 @@ async def convergence_json(job_id: str, manager: Manager, caller: CallerDep):
 @router.get("/{job_id}/scene.json", response_model=dict[str, Any], responses=error_responses(404))
 async def scene_json(job_id: str, manager: Manager, caller: CallerDep):
     """The job's scene, as validated (defaults filled in): what `paintfarm render` replays."""
-    return job_for(manager, job_id, caller).record.scene
+    return JSONBytes(job_for(manager, job_id, caller).record.scene.text)
 
 
 @router.get("/{job_id}/convergence.csv", response_class=CSVResponse,
