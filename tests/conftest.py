@@ -43,9 +43,11 @@ def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
         except OSError:  # gone meanwhile, or not ours to read
             continue
         ppid = int(stat[stat.rindex(")") + 2:].split()[1])
-        if ppid == os.getpid() and "multiprocessing.resource_tracker" in cmd:
-            # The tracker of pools this process ran: it reads a pipe this process holds, so it
-            # ends at end-of-file when the session's process exits (workers.lifeline).
+        if ppid == os.getpid() and ("multiprocessing.resource_tracker" in cmd
+                                    or "multiprocessing.forkserver" in cmd):
+            # The tracker and the fork server of pools this process ran: each reads a pipe this
+            # process holds, so it ends at end-of-file when the session's process exits
+            # (workers.lifeline).
             continue
         found.append((int(entry.name), cmd.strip()))
     return found

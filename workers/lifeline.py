@@ -1,28 +1,46 @@
-"""Child processes that never outlive the process that started them, however it dies.
+"""Child processes that never outlive the process that started them, however it dies, and that
+start in milliseconds.
 
 Every worker and compile process is a `LifelineProcess` (the `context()` below hands them to
-multiprocessing and to ProcessPoolExecutor as their `Process` class). In the child, before its
-target runs:
+multiprocessing and to ProcessPoolExecutor as their `Process` class).
+
+Where the platform has it (Linux, macOS), a child is forked by multiprocessing's fork server: a
+single-threaded process, started once by the first child, that has imported what every child
+needs (numpy, Numba, the tracer and these workers; FORKSERVER_PRELOAD). A spawned child imported
+all of that itself, about 0.8 s of CPU each: a service with 16 workers spent 13 s of CPU before
+its first tile, every replacement for a crashed worker waited that long, and the test suite's
+~200 worker processes spent ~2.5 minutes of CPU importing. Forking from a process that has
+started no threads of its own is safe where forking the service (uvicorn, the pass engines'
+threads) would not be. Where there is no fork server (Windows), children are spawned.
+
+What a forked child would otherwise inherit from the fork server rather than from its parent:
+- the environment: each child takes its parent's os.environ as it was when the child was made
+  (the fork server's is that of whichever moment it started);
+- its parent: the fork server. The chain that kills a child with the process that asked for it:
+  the fork server exits when that process is gone (it reads end-of-file on a pipe that only
+  that process holds: each child closes its copy first thing), and each child dies with the
+  fork server:
+
+In the child, before its target runs (and before its module is even unpickled):
 - on Linux, prctl(PR_SET_PDEATHSIG, SIGKILL): the kernel kills the child the moment its parent
-  goes, even mid-tile or mid-compile (Numba holds the GIL there, so no Python-level watchdog
-  could run). The signal fires when the *thread* that forked the child ends, not only the
-  process, so every child is started from one thread that lives as long as the process
-  (`_Spawner`): a compile process started from a job's thread would otherwise die with the job.
+  (the fork server, or the spawning process) goes, even mid-tile or mid-compile (Numba holds
+  the GIL there, so no Python-level watchdog could run);
 - everywhere, a watchdog thread that exits the child within WATCHDOG_INTERVAL_S of its parent's
-  pid changing (reparented to init or a subreaper): the fallback where prctl is missing.
+  pid changing (reparented to init or a subreaper): the fallback where prctl is missing;
 - a check that the parent is still the one that started it (it may have died before prctl ran).
 
-The multiprocessing resource tracker (started by the first spawn) reads a pipe that the parent
-and every spawned child hold open; it exits on end-of-file, so once the children die with the
+The multiprocessing resource tracker (started with the first child) reads a pipe that the
+parent and every child hold open; it exits on end-of-file, so once the children die with the
 parent it goes too (it ignores SIGTERM and SIGINT by design).
 """
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import multiprocessing
 import multiprocessing.context as mpc
+import multiprocessing.forkserver as forkserver
 import os
-import queue
 import signal
 import sys
 import threading
@@ -41,6 +59,15 @@ STOP_GRACE_S = 0.5
 IDLE_STOP_GRACE_S = 0.05
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
+#: What the fork server imports once, so that no child imports it again: the tracer (numpy,
+#: Numba, the kernels' Python side) and the two kinds of child's own modules.
+FORKSERVER_PRELOAD = ["numpy", "numba", "tracer", "workers.local", "workers.compiler"]
+#: Fork children from a fork server where the platform has one; spawn them elsewhere.
+USE_FORKSERVER = "forkserver" in multiprocessing.get_all_start_methods()
+#: Environment variables the preloaded modules read when imported, not when called: the
+#: kernel cache's folder (tracer.kernels.jit points Numba's cache there) and Numba's settings.
+#: A child made after one of them changed gets a fork server started afresh.
+IMPORT_TIME_ENV_PREFIXES = ("PAINTFARM_CACHE_DIR", "NUMBA_")
 
 
 def die_with_parent(parent_pid: int) -> None:
@@ -82,14 +109,31 @@ def stop_processes(processes, grace_s: float) -> None:
 
 class _Arm:
     """Pickled first in a LifelineProcess: unpickling it in the child calls die_with_parent
-    before the rest (the target's module: numba, seconds of imports on a loaded machine) is
-    even imported, so a parent killed during those seconds takes the child with it too."""
+    (and takes the parent's environment) before the rest (the target's module: Numba, seconds
+    of imports for a spawned child on a loaded machine) is even unpickled, so a parent killed
+    during those seconds takes the child with it too."""
 
-    def __init__(self, parent_pid: int):
+    def __init__(self, parent_pid: int, environ: dict[str, str]):
         self.parent_pid = parent_pid
+        self.environ = environ
 
     def __reduce__(self):
-        return die_with_parent, (self.parent_pid,)
+        return _arm, (self.parent_pid, self.environ)
+
+
+def _arm(parent_pid: int, environ: dict[str, str]) -> None:
+    if os.environ != environ:
+        os.environ.clear()
+        os.environ.update(environ)
+    if USE_FORKSERVER:
+        # The fork server hands every child the write end of the pipe it watches, and it exits
+        # only once every holder is gone, so a child holding it would keep the fork server, and
+        # so itself, alive after the parent died. The children start no processes of their own.
+        alive = forkserver._forkserver._forkserver_alive_fd
+        if alive is not None:
+            os.close(alive)
+            forkserver._forkserver._forkserver_alive_fd = None
+    die_with_parent(parent_pid)
 
 
 def _rebuild(_armed, cls, state: dict):
@@ -98,72 +142,58 @@ def _rebuild(_armed, cls, state: dict):
     return process
 
 
-class LifelineProcess(mpc.SpawnProcess):
-    """A spawned process that dies with its parent (see the module's docstring)."""
+_BaseProcess = mpc.ForkServerProcess if USE_FORKSERVER else mpc.SpawnProcess
+_BaseContext = mpc.ForkServerContext if USE_FORKSERVER else mpc.SpawnContext
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._lifeline_parent = os.getpid()
+
+def _import_time_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k.startswith(IMPORT_TIME_ENV_PREFIXES)}
+
+
+_SERVER_ENV: list[dict | None] = [None]
+_SERVER_LOCK = threading.Lock()
+
+
+def _forkserver_pid() -> int:
+    """The running fork server's pid (started if it is not): the parent of every child.
+
+    One whose preloaded modules saw other values of IMPORT_TIME_ENV_PREFIXES than this
+    process has now is stopped first (its children with it: a service never changes them; a
+    test that points the kernel cache elsewhere does). ForkServer's _stop and _forkserver_pid
+    are not public, but they are there since the fork server exists (Python 3.4)."""
+    server = forkserver._forkserver
+    env = _import_time_env()
+    with _SERVER_LOCK:
+        if _SERVER_ENV[0] is not None and _SERVER_ENV[0] != env:
+            server._stop()
+        server.ensure_running()
+        _SERVER_ENV[0] = env
+        return server._forkserver_pid
+
+
+class LifelineProcess(_BaseProcess):
+    """A child process that dies with its parent (see the module's docstring)."""
 
     def start(self) -> None:
-        _spawner().call(super().start)
+        self._lifeline = _Arm(_forkserver_pid() if USE_FORKSERVER else os.getpid(),
+                              dict(os.environ))
+        super().start()
 
     def __reduce__(self):
-        return _rebuild, (_Arm(self._lifeline_parent), type(self), self.__dict__)
+        state = {k: v for k, v in self.__dict__.items() if k != "_lifeline"}
+        return _rebuild, (self._lifeline, type(self), state)
 
 
-class LifelineContext(mpc.SpawnContext):
-    """The spawn context with LifelineProcess: for LocalPool and ProcessPoolExecutor alike."""
+class LifelineContext(_BaseContext):
+    """The fork-server (or spawn) context with LifelineProcess: for LocalPool and
+    ProcessPoolExecutor alike."""
     Process = LifelineProcess
 
 
 _CONTEXT = LifelineContext()
+if USE_FORKSERVER:
+    _CONTEXT.set_forkserver_preload(FORKSERVER_PRELOAD)
 
 
 def context() -> LifelineContext:
     return _CONTEXT
-
-
-class _Spawner:
-    """One thread, living as long as the process, that starts every child (see above)."""
-
-    def __init__(self):
-        self._calls: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._serve, name="process-spawner", daemon=True)
-        self._thread.start()
-
-    def _serve(self) -> None:
-        while True:
-            fn, done, box = self._calls.get()
-            try:
-                box.append((True, fn()))
-            except BaseException as err:  # handed back to the caller
-                box.append((False, err))
-            done.set()
-
-    def call(self, fn):
-        if threading.current_thread() is self._thread:
-            return fn()
-        done, box = threading.Event(), []
-        self._calls.put((fn, done, box))
-        done.wait()
-        ok, value = box[0]
-        if not ok:
-            raise value
-        return value
-
-
-_SPAWNER: _Spawner | None = None
-_SPAWNER_LOCK = threading.Lock()
-
-
-def _spawner() -> _Spawner:
-    global _SPAWNER
-    with _SPAWNER_LOCK:
-        if _SPAWNER is None or os.getpid() != _SPAWNER_PID[0]:
-            _SPAWNER = _Spawner()
-            _SPAWNER_PID[0] = os.getpid()
-        return _SPAWNER
-
-
-_SPAWNER_PID = [0]

@@ -93,7 +93,7 @@ class LocalPool:
         self._ship_once = ship_scenes_once
         self._nice = nice
         self._share = FairShare()
-        # Spawned (no fork of a threaded server process), and dying with this process.
+        # Forked by a fork server (no fork of a threaded server process), dying with this one.
         self._ctx = lifeline.context()
         self._max_attempts = max_attempts
         self._lock = threading.Lock()
