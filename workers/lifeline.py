@@ -6,12 +6,14 @@ multiprocessing and to ProcessPoolExecutor as their `Process` class).
 
 Where the platform has it (Linux, macOS), a child is forked by multiprocessing's fork server: a
 single-threaded process, started once by the first child, that has imported what every child
-needs (numpy, Numba, the tracer and these workers; FORKSERVER_PRELOAD). A spawned child imported
-all of that itself, about 0.8 s of CPU each: a service with 16 workers spent 13 s of CPU before
-its first tile, every replacement for a crashed worker waited that long, and the test suite's
-~200 worker processes spent ~2.5 minutes of CPU importing. Forking from a process that has
-started no threads of its own is safe where forking the service (uvicorn, the pass engines'
-threads) would not be. Where there is no fork server (Windows), children are spawned.
+needs (numpy, Numba, the tracer and these workers) and set up Numba's compiler
+(FORKSERVER_PRELOAD). A spawned child did all of that itself, about 1 s of CPU each before its
+first tile (0.06 s forked): a service with 16 workers spent 16 s of CPU starting them, every
+replacement for a crashed worker waited that long, and the test suite's ~200 worker processes
+spent over 3 minutes of CPU on it. Forking from the fork server is safe
+where forking the service would not be: it runs one thread (and numpy's BLAS pool, which
+re-creates itself in a forked child), where the service runs uvicorn, the pass engines and the
+pool's supervisor. Where there is no fork server (Windows), children are spawned.
 
 What a forked child would otherwise inherit from the fork server rather than from its parent:
 - the environment: each child takes its parent's os.environ as it was when the child was made
@@ -54,14 +56,16 @@ WATCHDOG_INTERVAL_S = 0.5
 STOP_GRACE_S = 0.5
 #: How long a stopping pool waits for an idle worker (no task sent to it) before it kills it:
 #: one in its loop reads the stop at once; one still starting (a replacement for a worker the
-#: same SIGTERM to the process group killed: numba's imports take seconds) would otherwise hold
-#: the stop for all of STOP_GRACE_S, and it has nothing to lose.
+#: same SIGTERM to the process group killed: a spawned one imports Numba for seconds, a forked
+#: one still loads its kernel) would otherwise hold the stop for all of STOP_GRACE_S, and it has
+#: nothing to lose.
 IDLE_STOP_GRACE_S = 0.05
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
-#: What the fork server imports once, so that no child imports it again: the tracer (numpy,
-#: Numba, the kernels' Python side) and the two kinds of child's own modules.
-FORKSERVER_PRELOAD = ["numpy", "numba", "tracer", "workers.local", "workers.compiler"]
+#: What the fork server imports once, so that no child does it again: the tracer (numpy,
+#: Numba, the kernels' Python side), the two kinds of child's own modules, and Numba's
+#: compiler set up (workers/forkserver_preload.py).
+FORKSERVER_PRELOAD = ["workers.forkserver_preload"]
 #: Fork children from a fork server where the platform has one; spawn them elsewhere.
 USE_FORKSERVER = "forkserver" in multiprocessing.get_all_start_methods()
 #: Environment variables the preloaded modules read when imported, not when called: the
