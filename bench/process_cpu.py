@@ -1,0 +1,104 @@
+"""CPU time of every process a command starts, by kind: where a test run's (or any run's) CPU
+goes, on Linux (it samples /proc).
+
+    .venv/bin/python bench/process_cpu.py -- .venv/bin/python -m pytest -q
+    .venv/bin/python bench/process_cpu.py --json out.json -- CMD ...
+
+Every SAMPLE_S the sampler reads each process's user + system CPU seconds from /proc/PID/stat,
+keeping the last value seen per (pid, start time); processes that live less than SAMPLE_S may
+be missed (they cost less than that). Processes that ran before the command are left out.
+Kinds: pytest-xdist workers, worker and compile processes (forked by the fork server or
+spawned; a fork server's own line counts here too), test servers (`paintfarm serve`), other
+`paintfarm` commands, schemathesis, the browser, the rest.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+
+#: Seconds between two reads of /proc.
+SAMPLE_S = 0.2
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _snapshot() -> dict[tuple[int, str], tuple[str, float]]:
+    out = {}
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                stat = f.read()
+            rest = stat[stat.rindex(")") + 2:].split()
+            with open(f"/proc/{name}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        out[(int(name), rest[19])] = (cmd, (int(rest[11]) + int(rest[12])) / _TICK)
+    return out
+
+
+def kind(cmd: str) -> str:
+    if "exec(eval(sys.stdin" in cmd:
+        return "pytest-xdist workers"
+    if "multiprocessing.forkserver" in cmd or "spawn_main" in cmd:
+        return "worker and compile processes"
+    if "service.cli serve" in cmd or "paintfarm serve" in cmd:
+        return "servers"
+    if "service.cli" in cmd or "bin/paintfarm" in cmd:
+        return "paintfarm commands"
+    if "schemathesis" in cmd:
+        return "schemathesis"
+    if "chrom" in cmd:
+        return "browser"
+    return "other"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", help="write every process's (command line, CPU seconds) here")
+    ap.add_argument("command", nargs=argparse.REMAINDER)
+    args = ap.parse_args()
+    command = args.command[1:] if args.command[:1] == ["--"] else args.command
+    if not command:
+        ap.error("give the command after --")
+    before = set(_snapshot())
+    seen: dict = {}
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.is_set():
+            for key, value in _snapshot().items():
+                if key not in before and key[0] != os.getpid():
+                    seen[key] = value
+            time.sleep(SAMPLE_S)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    t0 = time.monotonic()
+    rc = subprocess.call(command)
+    wall = time.monotonic() - t0
+    done.set()
+    sampler.join()
+    by_kind: dict[str, list[float]] = collections.defaultdict(list)
+    for cmd, cpu in seen.values():
+        by_kind[kind(cmd)].append(cpu)
+    total = sum(sum(v) for v in by_kind.values())
+    print(f"\nwall {wall:.0f} s, CPU {total:.0f} s over {len(seen)} processes "
+          f"({os.cpu_count()} cores)")
+    for name, cpus in sorted(by_kind.items(), key=lambda kv: -sum(kv[1])):
+        print(f"{sum(cpus):8.1f} s  {len(cpus):4d} processes  {name}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(list(seen.values()), f)
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
