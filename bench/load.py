@@ -69,7 +69,14 @@ class Pool:
         self.port, self.headers, self.idle = port, headers, []
 
     async def request(self, method: str, path: str, body: bytes = b"") -> tuple[int, bytes]:
-        conn = self.idle.pop() if self.idle else Conn(*await asyncio.open_connection("127.0.0.1", self.port))
+        conn = None
+        while self.idle and conn is None:
+            conn = self.idle.pop()
+            if conn.reader.at_eof():  # the server closed it while idle (its keep-alive timeout)
+                conn.writer.close()
+                conn = None
+        if conn is None:
+            conn = Conn(*await asyncio.open_connection("127.0.0.1", self.port))
         try:
             result = await conn.request(method, path, self.headers, body)
         except BaseException:
