@@ -5,15 +5,15 @@ Every worker and compile process is a `LifelineProcess` (the `context()` below h
 multiprocessing and to ProcessPoolExecutor as their `Process` class).
 
 Where the platform has it (Linux, macOS), a child is forked by multiprocessing's fork server: a
-single-threaded process, started once by the first child, that has imported what every child
-needs (numpy, Numba, the tracer and these workers) and set up Numba's compiler
-(FORKSERVER_PRELOAD). A spawned child did all of that itself, about 1 s of CPU each before its
-first tile (0.06 s forked): a service with 16 workers spent 16 s of CPU starting them, every
-replacement for a crashed worker waited that long, and the test suite's ~200 worker processes
-spent over 3 minutes of CPU on it. Forking from the fork server is safe
-where forking the service would not be: it runs one thread (and numpy's BLAS pool, which
-re-creates itself in a forked child), where the service runs uvicorn, the pass engines and the
-pool's supervisor. Where there is no fork server (Windows), children are spawned.
+process started once by the first child, that has imported what every child needs (numpy,
+Numba, the tracer and these workers) and set up Numba's compiler (FORKSERVER_PRELOAD). A
+spawned child did all of that itself, about 1 s of CPU before its first tile (0.06 s forked):
+a service with 16 workers spent 16 s of CPU starting them, every replacement for a crashed
+worker waited that long, and the test suite's ~200 worker processes spent over 3 minutes of
+CPU on it. Forking the fork server is safe where forking the service would not be: it runs one
+Python thread and holds no lock across threads (numpy's BLAS pool re-creates itself in a forked
+child), where the service runs uvicorn, the pass engines and the pool's supervisor. Where there
+is no fork server (Windows), children are spawned.
 
 What a forked child would otherwise inherit from the fork server rather than from its parent:
 - the environment: each child takes its parent's os.environ as it was when the child was made
@@ -21,7 +21,7 @@ What a forked child would otherwise inherit from the fork server rather than fro
 - its parent: the fork server. The chain that kills a child with the process that asked for it:
   the fork server exits when that process is gone (it reads end-of-file on a pipe that only
   that process holds: each child closes its copy first thing), and each child dies with the
-  fork server:
+  fork server, as below.
 
 In the child, before its target runs (and before its module is even unpickled):
 - on Linux, prctl(PR_SET_PDEATHSIG, SIGKILL): the kernel kills the child the moment its parent
