@@ -45,3 +45,20 @@ def test_children_fork_from_a_preloaded_server_with_the_parents_environment(monk
     monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))
     third = _child_report()
     assert third["cache"] == str(tmp_path / "kernels") and third["ppid"] != first["ppid"]
+
+
+def _embree_state(conn) -> None:
+    import tracer.embree as embree
+    conn.send(dict(embree._state))
+    conn.close()
+
+
+def test_the_fork_server_leaves_embree_to_each_child():
+    """Embree's device starts threads a fork would not carry: the preload must not load it."""
+    ctx = lifeline.context()
+    parent, child = ctx.Pipe()
+    p = ctx.Process(target=_embree_state, args=(child,))
+    p.start()
+    child.close()
+    assert parent.recv() == {}
+    p.join(10)
