@@ -65,6 +65,14 @@ class CancelFlag:
         return self._set
 
 
+def scene_of(record: JobRecord) -> Scene:
+    """The model of a record's scene, from its text; its files resolve in its scene_dir."""
+    data = record.scene.as_dict()
+    if record.scene_dir:
+        return parse_scene(data, base_dir=Path(record.scene_dir))
+    return Scene.model_validate(data)
+
+
 @dataclass(eq=False)
 class Job:
     record: JobRecord
@@ -117,13 +125,7 @@ class Job:
     def parse_scene(self) -> Scene:
         """The scene's model, kept if there is one, else made afresh from the record's text
         (as a restart does) without keeping it."""
-        if self._scene is not None:
-            return self._scene
-        rec = self.record
-        data = rec.scene.as_dict()
-        if rec.scene_dir:
-            return parse_scene(data, base_dir=Path(rec.scene_dir))
-        return Scene.model_validate(data)
+        return self._scene if self._scene is not None else scene_of(self.record)
 
     def release_scene(self) -> None:
         """Drop the model of a finished job whose scene has no files: the text makes it again."""
@@ -202,10 +204,7 @@ class JobManager:
         files cannot be read fails alone: the service still starts."""
         scene_error = None
         try:
-            scene_dir = record.scene_dir
-            data = record.scene.as_dict()
-            scene = (parse_scene(data, base_dir=Path(scene_dir)) if scene_dir
-                     else Scene.model_validate(data))
+            scene = scene_of(record)
         except Exception as err:
             scene, scene_error = Scene(), f"cannot restore the job's scene: {err}"
         if scene_error is None and record.status in ACTIVE:

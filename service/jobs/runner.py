@@ -108,8 +108,7 @@ class JobRunner:
                 return 0
             n = schedule[min(opened[0], len(schedule) - 1)]
             n = fit_time_limit(rec, min(n, rec.spp_target - done))
-            pixels = job.scene.render.width * job.scene.render.height
-            n = fit_core_budget(rec, n, done, pixels)
+            n = fit_core_budget(rec, n, done, job.pixels)
             if n == 0:  # the passes open already spend the budget: stop once they land
                 budget_spent[0] = True
                 return 0

@@ -230,7 +230,7 @@ def test_a_queued_job_holds_few_objects_for_the_collector(tmp_path):
 
 def test_a_record_keeps_its_scene_text_verbatim_through_the_store(tmp_path):
     from service.jobs.records import SceneText
-    from tracer import parse_scene
+    from tracer import Scene, parse_scene
 
     scene = parse_scene(room(8, 8, spp=1))
     record = _record(1).model_copy(update={"scene": SceneText(scene.model_dump_json())})
@@ -243,4 +243,4 @@ def test_a_record_keeps_its_scene_text_verbatim_through_the_store(tmp_path):
     (loaded,) = again.load_all()
     again.close()
     assert loaded.scene.as_dict() == scene.model_dump(mode="json")
-    assert type(parse_scene(loaded.scene.as_dict())).model_validate(loaded.scene.as_dict()) == scene
+    assert Scene.model_validate(loaded.scene.as_dict()) == scene
