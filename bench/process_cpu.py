@@ -5,7 +5,8 @@ goes, on Linux (it samples /proc).
     .venv/bin/python bench/process_cpu.py --json out.json -- CMD ...
 
 Every SAMPLE_S the sampler reads each process's user + system CPU seconds from /proc/PID/stat,
-keeping the last value seen per (pid, start time); processes that live less than SAMPLE_S may
+keeping the last value seen per (pid, start time) and the command line read while it lived
+(a zombie's is empty); processes that live less than SAMPLE_S may
 be missed (they cost less than that). Processes that ran before the command are left out.
 Kinds: pytest-xdist workers, worker and compile processes (forked by the fork server or
 spawned; a fork server's own line counts here too), test servers (`paintfarm serve`), other
@@ -27,7 +28,8 @@ SAMPLE_S = 0.2
 _TICK = os.sysconf("SC_CLK_TCK")
 
 
-def _snapshot() -> dict[tuple[int, str], tuple[str, float]]:
+def _snapshot() -> dict[tuple[int, str], tuple[str, float, int]]:
+    """(pid, start time) -> (command line, CPU seconds, parent pid) of every process."""
     out = {}
     for name in os.listdir("/proc"):
         if not name.isdigit():
@@ -40,7 +42,7 @@ def _snapshot() -> dict[tuple[int, str], tuple[str, float]]:
                 cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
         except OSError:
             continue
-        out[(int(name), rest[19])] = (cmd, (int(rest[11]) + int(rest[12])) / _TICK)
+        out[(int(name), rest[19])] = (cmd, (int(rest[11]) + int(rest[12])) / _TICK, int(rest[1]))
     return out
 
 
@@ -62,7 +64,8 @@ def kind(cmd: str) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", help="write every process's (command line, CPU seconds) here")
+    ap.add_argument("--json", help="write every process's pid, parent, command line and CPU "
+                                   "seconds here (a server's data folder names its test)")
     ap.add_argument("command", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
@@ -76,7 +79,11 @@ def main() -> int:
         while not done.is_set():
             for key, value in _snapshot().items():
                 if key not in before and key[0] != os.getpid():
-                    seen[key] = value
+                    # A process read as it exits (a zombie) has an empty command line, and one
+                    # whose parent went first has init's pid: keep what was read while both
+                    # lived, with the newest CPU time.
+                    cmd, ppid = seen.get(key, ("", value[2]))[::2]
+                    seen[key] = (cmd or value[0], value[1], ppid)
             time.sleep(SAMPLE_S)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -87,7 +94,7 @@ def main() -> int:
     done.set()
     sampler.join()
     by_kind: dict[str, list[float]] = collections.defaultdict(list)
-    for cmd, cpu in seen.values():
+    for cmd, cpu, _ in seen.values():
         by_kind[kind(cmd)].append(cpu)
     total = sum(sum(v) for v in by_kind.values())
     print(f"\nwall {wall:.0f} s, CPU {total:.0f} s over {len(seen)} processes "
@@ -96,7 +103,8 @@ def main() -> int:
         print(f"{sum(cpus):8.1f} s  {len(cpus):4d} processes  {name}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(list(seen.values()), f)
+            json.dump([{"pid": pid, "ppid": ppid, "cmd": cmd, "cpu": cpu}
+                       for (pid, _), (cmd, cpu, ppid) in seen.items()], f)
     return rc
 
 

@@ -1,8 +1,10 @@
-"""The kernels' compile split changes no bit: every feature set renders what the kernels with
-every helper inlined at Numba IR level rendered (tests/data/kernel_variants_base.npz, written
-by tests/data/make_kernel_variants_base.py from the commit before the split). Triangles trace
+"""The kernels' compile split changes no bit: every feature renders what the kernels with every
+helper inlined at Numba IR level rendered (tests/data/kernel_variants_base.npz, written by
+tests/data/make_kernel_variants_base.py from the commit before the split). Triangles trace
 through the float64 BVH here (backend="bvh"), the backend those images were made with; Embree's
-renders of the same cases are compared to them too."""
+renders of the same cases are compared to them too. The cases are chosen among feature sets
+other tests compile anyway (the rooms, cornell_quad): each distinct one is a compile, the
+suite's largest cost."""
 import importlib.util
 from pathlib import Path
 
@@ -29,7 +31,7 @@ def test_the_cases_cover_every_feature():
         assert any(getattr(f, name) for f in features), name
         if name not in ("diffuse", "emission"):  # every case's light is a diffuse emitter
             assert not all(getattr(f, name) for f in features), name
-    assert len(set(features)) >= 8
+    assert len(set(features)) >= 7
 
 
 def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
