@@ -82,7 +82,7 @@ def main() -> int:
                     # A process read as it exits (a zombie) has an empty command line, and one
                     # whose parent went first has init's pid: keep what was read while both
                     # lived, with the newest CPU time.
-                    cmd, ppid = seen.get(key, ("", value[2]))[::2]
+                    cmd, _, ppid = seen.get(key, ("", 0.0, value[2]))
                     seen[key] = (cmd or value[0], value[1], ppid)
             time.sleep(SAMPLE_S)
 
