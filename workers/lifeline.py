@@ -29,7 +29,10 @@ In the child, before its target runs (and before its module is even unpickled):
   the GIL there, so no Python-level watchdog could run);
 - everywhere, a watchdog thread that exits the child within WATCHDOG_INTERVAL_S of its parent's
   pid changing (reparented to init or a subreaper): the fallback where prctl is missing;
-- a check that the parent is still the one that started it (it may have died before prctl ran).
+- a check that the parent is still the one that started it (it may have died before prctl ran);
+- SIGINT ignored: Ctrl-C in a terminal reaches every process of the group, and stopping the
+  children is their parent's part (workers.local also waits RESPAWN_AFTER_STOP_SIGNAL_S before it
+  replaces a worker a SIGTERM to the group stopped).
 
 The multiprocessing resource tracker (started with the first child) reads a pipe that the
 parent and every child hold open; it exits on end-of-file, so once the children die with the
@@ -60,6 +63,9 @@ STOP_GRACE_S = 0.5
 #: one still loads its kernel) would otherwise hold the stop for all of STOP_GRACE_S, and it has
 #: nothing to lose.
 IDLE_STOP_GRACE_S = 0.05
+#: The exit code multiprocessing gives a forked child once the fork server that reports it is gone
+#: (multiprocessing/popen_forkserver.py): the child died with the fork server.
+FORKSERVER_GONE_EXITCODE = 255
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
 #: What the fork server imports once, so that no child does it again: the tracer (numpy,
@@ -126,6 +132,10 @@ class _Arm:
 
 
 def _arm(parent_pid: int, environ: dict[str, str]) -> None:
+    # Ctrl-C reaches the whole foreground process group: the parent stops its children in
+    # order (or they die with it), as for the fork server, which ignores SIGINT too. Raised
+    # here, KeyboardInterrupt would end a worker mid-tile and its pool replace it as a crash.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if os.environ != environ:
         os.environ.clear()
         os.environ.update(environ)

@@ -3,7 +3,10 @@
 Unlike concurrent.futures.ProcessPoolExecutor, which breaks for good when one worker dies, this
 pool notices a dead worker (its process sentinel fires), starts a replacement, and runs the
 tile the dead one held again, up to max_attempts times; a tile that kills workers that often
-fails alone with WorkerCrashed naming it, and the pool and every other task go on.
+fails alone with WorkerCrashed naming it, and the pool and every other task go on. A worker
+stopped by a signal (STOP_SIGNAL_EXITCODES: most often the one that stops the whole service) is
+not a crash: its tile runs again elsewhere, and it is replaced after RESPAWN_AFTER_STOP_SIGNAL_S
+unless the pool has been shut down by then.
 
 Ordering: a heap keyed by (-priority, share tag, fairness, sequence). The share tag gives each
 owner (the `share` a task is submitted under) an equal part of the pool, measured in work
@@ -21,6 +24,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import os
+import signal
 import threading
 import time
 import traceback
@@ -33,6 +37,20 @@ from .task import SceneCache, TileTask, run_tile_task
 
 #: A tile is tried on this many worker processes before its job is failed.
 DEFAULT_MAX_ATTEMPTS = 3
+#: Seconds a worker stopped by a stop signal waits before it is replaced. A stop signal sent to
+#: the whole process group (Ctrl-C in a terminal, `kill -TERM -PGID`, a supervisor stopping the
+#: service) reaches the workers and the fork server as it reaches the service: replaced at once,
+#: each would start a new fork server (~1 s of CPU) and a worker just before the service shuts
+#: the pool down. A stop signal is never a tile's fault, so its tile runs again without counting
+#: an attempt.
+RESPAWN_AFTER_STOP_SIGNAL_S = 2.0
+#: Exit codes of a worker stopped rather than crashed: ended by SIGTERM, SIGINT or SIGHUP
+#: (multiprocessing gives -signal number), or one whose fork server went first (the same group
+#: signal stopped it; multiprocessing can no longer learn the code and gives
+#: lifeline.FORKSERVER_GONE_EXITCODE).
+STOP_SIGNAL_EXITCODES = frozenset([*(-s for s in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)),
+                                   *([lifeline.FORKSERVER_GONE_EXITCODE] if lifeline.USE_FORKSERVER
+                                     else [])])
 
 
 class WorkerCrashed(RuntimeError):
@@ -77,6 +95,7 @@ class _Worker:
         child.close()
         self.job = None  # (future, task, attempts) while busy
         self.scenes: set[str] = set()  # keys of the scenes sent to this process whole
+        self.respawn_at: float | None = None  # dead by a stop signal: replaced at this time
 
 
 class LocalPool:
@@ -157,7 +176,7 @@ class LocalPool:
     def _dispatch(self) -> None:
         with self._lock:
             for w in self._workers:
-                if w.job is not None:
+                if w.job is not None or w.respawn_at is not None:
                     continue
                 while self._queue:
                     key, future, task, attempts = heapq.heappop(self._queue)
@@ -195,6 +214,20 @@ class LocalPool:
 
     def _replace(self, i: int) -> None:
         dead = self._workers[i]
+        signalled = dead.process.exitcode in STOP_SIGNAL_EXITCODES
+        if signalled and dead.respawn_at is None:
+            dead.respawn_at = time.monotonic() + RESPAWN_AFTER_STOP_SIGNAL_S
+            dead.conn.close()
+            if dead.job is not None:  # run it again on a live worker, ahead of newer work
+                with self._lock:
+                    heapq.heappush(self._queue, dead.job)
+                dead.job = None
+            return
+        if dead.respawn_at is not None:
+            if time.monotonic() < dead.respawn_at:
+                return
+            self._workers[i] = _Worker(self._ctx, self._nice)
+            return
         self.crashes += 1
         dead.conn.close()
         self._workers[i] = _Worker(self._ctx, self._nice)
@@ -228,11 +261,15 @@ class LocalPool:
                 return False
         self._dispatch()
         waitables = {self._wake_r: None}
+        timeout = 1.0
         for i, w in enumerate(self._workers):
+            if w.respawn_at is not None:  # dead already: woken in time to replace it
+                timeout = min(timeout, max(0.0, w.respawn_at - time.monotonic()))
+                continue
             waitables[w.process.sentinel] = ("dead", i)
             if w.job is not None:
                 waitables[w.conn] = ("result", i)
-        for ready in wait(list(waitables), timeout=1.0):
+        for ready in wait(list(waitables), timeout=timeout):
             what = waitables[ready]
             if what is None:
                 while self._wake_r.poll():
@@ -242,7 +279,7 @@ class LocalPool:
         for i, w in enumerate(self._workers):
             if not w.process.is_alive():
                 try:
-                    if w.job is not None and w.conn.poll():
+                    if w.job is not None and w.respawn_at is None and w.conn.poll():
                         self._finish(w)  # it finished its tile, then died
                 except (EOFError, OSError):
                     pass

@@ -101,6 +101,26 @@ def test_service_stopped_mid_compile_leaves_no_process(make_server, tmp_path, si
     assert wait_gone(kids) == [], f"left behind: {still_running(kids)}"
 
 
+def test_ctrl_c_to_the_process_group_starts_no_process_on_the_way_out(make_server):
+    """Ctrl-C in a terminal signals the service, its fork server and its workers at once. The
+    pool must not replace the workers it sees die (a new fork server and worker each, ~1 s of
+    CPU, just before the service stops them)."""
+    server = make_server()
+    with server.client() as c:
+        job = c.post("/jobs", json={"scene": room(16, 16, spp=2)}).json()
+        assert wait_job(c, job["id"])["status"] == "done"
+    before = set(still_running(descendants(server.proc.pid)))
+    os.killpg(server.proc.pid, signal.SIGINT)
+    started = set()
+    deadline = time.monotonic() + 30
+    while server.proc.poll() is None and time.monotonic() < deadline:
+        started |= set(still_running(descendants(server.proc.pid))) - before
+        time.sleep(0.02)
+    assert server.proc.poll() is not None, "the service did not stop"
+    assert not started, f"started while stopping: {started}"
+    assert wait_gone(list(before)) == []
+
+
 def test_sigterm_mid_job_exits_at_once_and_the_job_resumes_bit_for_bit(make_server, tmp_path):
     server = make_server()
     # 8 passes: stopped after the 3rd (7 spp), with 193 of 200 spp (0.45 M samples) to go.
