@@ -9,7 +9,7 @@ keeping the last value seen per (pid, start time) and the command line read whil
 (a zombie's is empty); processes that live less than SAMPLE_S may
 be missed (they cost less than that). Processes that ran before the command are left out.
 Kinds: pytest-xdist workers, worker and compile processes (forked by the fork server or
-spawned; a fork server's own line counts here too), test servers (`paintfarm serve`), other
+spawned, or forked by the command itself; a fork server's own line counts here too), test servers (`paintfarm serve`), other
 `paintfarm` commands, schemathesis, the browser, the rest.
 """
 from __future__ import annotations
@@ -94,8 +94,12 @@ def main() -> int:
     done.set()
     sampler.join()
     by_kind: dict[str, list[float]] = collections.defaultdict(list)
-    for cmd, cpu, _ in seen.values():
-        by_kind[kind(cmd)].append(cpu)
+    cmd_of = {pid: cmd for (pid, _), (cmd, _, _) in seen.items()}
+    for cmd, cpu, ppid in seen.values():
+        # A fork keeps its parent's command line: a `paintfarm serve` or `batch` forks its
+        # workers' fork server (workers.lifeline), which forks the workers.
+        forked = cmd_of.get(ppid) == cmd and "exec(eval(sys.stdin" not in cmd
+        by_kind["worker and compile processes" if forked else kind(cmd)].append(cpu)
     total = sum(sum(v) for v in by_kind.values())
     print(f"\nwall {wall:.0f} s, CPU {total:.0f} s over {len(seen)} processes "
           f"({os.cpu_count()} cores)")

@@ -53,9 +53,10 @@ def cmd_render(args) -> None:
     from tqdm import tqdm
 
     from tracer import compile_scene, pass_schedule, tile_grid, warm_up, write_image
-    from workers import LocalPool
+    from workers import LocalPool, lifeline
     from workers.farm import render_progressive, warm_pool
     args.tile_size = _tile_size(args)
+    lifeline.fork_server_from_here()  # before compile_scene loads Embree (workers.lifeline)
 
     scene = _load(args)
     compiled = compile_scene(scene)
@@ -152,6 +153,7 @@ def cmd_serve(args) -> None:
     from service.config import Settings
 
     from service.jobs.store import Store, StoreDamaged
+    from workers import lifeline
 
     settings = Settings.from_env(host=args.host, port=args.port, workers=args.workers,
                                  data_dir=args.data_dir, scheduler=args.scheduler)
@@ -160,6 +162,9 @@ def cmd_serve(args) -> None:
     except StoreDamaged as err:
         print(f"paintfarm serve: cannot start: {err}", file=sys.stderr)
         sys.exit(2)
+    # The workers' fork server, forked from this process while it is one thread and holds no
+    # database (workers.lifeline): it skips importing what this process has imported already.
+    lifeline.fork_server_from_here()
     runtime.install()  # GIL switch interval, garbage-collector pauses
     # SIGTERM/SIGINT: uvicorn stops accepting, gives open connections (event streams)
     # stop_connections_s, then the app's lifespan stops jobs and pools (settings.stop_deadline_s).

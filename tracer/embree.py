@@ -131,6 +131,11 @@ def _library() -> _Library | None:
         return _state["lib"]
 
 
+def loaded() -> bool:
+    """Has this process loaded libembree4 (and started its device's threads)?"""
+    return _state.get("lib") is not None
+
+
 def available() -> bool:
     """Can this process trace triangles through Embree?"""
     return _library() is not None

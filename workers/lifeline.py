@@ -10,7 +10,9 @@ Numba, the tracer and these workers) and set up Numba's compiler (FORKSERVER_PRE
 spawned child did all of that itself, about 1 s of CPU before its first tile (0.06 s forked):
 a service with 16 workers spent 16 s of CPU starting them, every replacement for a crashed
 worker waited that long, and the test suite's ~200 worker processes spent over 3 minutes of
-CPU on it. Forking the fork server is safe where forking the service would not be: it runs one
+CPU on it. The commands that have imported all of that already (`paintfarm serve`,
+`batch`, `render`) fork the fork server from themselves at start (fork_server_from_here), so
+it imports nothing again either: a test server's fork server cost 0.5 s of CPU instead of 1.1. Forking the fork server is safe where forking the service would not be: it runs one
 Python thread and holds no lock across threads (numpy's BLAS pool re-creates itself in a forked
 child), where the service runs uvicorn, the pass engines and the pool's supervisor. Where there
 is no fork server (Windows), children are spawned.
@@ -183,6 +185,55 @@ def _forkserver_pid() -> int:
         server.ensure_running()
         _SERVER_ENV[0] = env
         return server._forkserver_pid
+
+
+def fork_server_from_here() -> bool:
+    """Make this process's fork server a fork of this process, now; True if it did.
+
+    multiprocessing starts its fork server as a fresh interpreter, which imports numpy, Numba
+    and the tracer again (~0.7 s of CPU) before it can fork a first child. A command that has
+    imported them already (`paintfarm serve`, `batch`, `render`) forks it from itself instead,
+    and the fork server only sets up Numba's compiler (the preload's last step) before it
+    serves. Forking is safe only while this process runs one thread and has not loaded Embree
+    (its device's TBB threads would not be in the fork), so call it early: where either is not
+    so, nothing happens and the fork server is spawned when the first child is asked for.
+
+    The fork server and its children hold the files this process had open at the fork (a
+    spawned one holds none): call it before opening any that matter (a database, a lock). It
+    never runs this process's exit code or finalisers (it leaves with os._exit), so nothing
+    inherited is flushed or closed twice. No lock is taken: with one thread there is no race,
+    and a lock held across the fork would stay held in every child."""
+    from tracer import embree
+
+    if not USE_FORKSERVER or threading.active_count() > 1 or embree.loaded():
+        return False
+    from multiprocessing import connection, resource_tracker, util
+    import socket
+
+    server = forkserver._forkserver
+    if server._forkserver_pid is not None:
+        return False
+    resource_tracker.ensure_running()  # as ensure_running does first: the children share it
+    with socket.socket(socket.AF_UNIX) as listener:  # what ForkServer.ensure_running sets up
+        address = connection.arbitrary_address("AF_UNIX")
+        listener.bind(address)
+        if not util.is_abstract_socket_namespace(address):
+            os.chmod(address, 0o600)
+        listener.listen()
+        alive_r, alive_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the fork server
+            try:
+                os.close(alive_w)
+                forkserver.main(listener.fileno(), alive_r, FORKSERVER_PRELOAD)
+            finally:
+                os._exit(0)
+        os.close(alive_r)
+    server._forkserver_address = address
+    server._forkserver_alive_fd = alive_w
+    server._forkserver_pid = pid
+    _SERVER_ENV[0] = _import_time_env()
+    return True
 
 
 class LifelineProcess(_BaseProcess):

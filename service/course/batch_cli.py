@@ -103,7 +103,7 @@ def cmd_batch(args) -> None:
         return _remote(args, options, source, out)
 
     from tracer import SceneError, load_scene
-    from workers import LocalPool
+    from workers import LocalPool, lifeline
     from workers.lifeline import STOP_GRACE_S as LOCAL_STOP_GRACE_S
 
     from service.course.batches import BatchManager
@@ -112,6 +112,7 @@ def cmd_batch(args) -> None:
     from service.jobs.store import Store
     from service.course.submissions import BatchInputError
 
+    lifeline.fork_server_from_here()  # before a scene loads Embree or a store opens
     reference_scene = None
     if args.reference_scene:
         try:

@@ -62,3 +62,48 @@ def test_the_fork_server_leaves_embree_to_each_child():
     child.close()
     assert parent.recv() == {}
     p.join(10)
+
+
+#: Run in a fresh process: fork the fork server from it, then start a pool and render a tile.
+_FORKED = """
+import json, os, sys
+from workers import lifeline
+if sys.argv[1] == "embree":
+    from tracer import embree
+    assert embree.available()
+first = lifeline.fork_server_from_here()
+again = lifeline.fork_server_from_here()
+from tests.workers.test_scene_shipping import small
+from tracer import Rect, render_tile
+from workers import LocalPool, TileTask
+pool = LocalPool(1)
+got = pool.submit(TileTask(small(1), Rect(0, 0, 8, 8), 0, 2)).result(timeout=120)
+want = render_tile(small(1), 0, 0, 8, 8, 0, 2)
+server = lifeline._forkserver_pid()
+own = open("/proc/self/cmdline", "rb").read()
+print(json.dumps({"forked": first, "again": again, "same_bits": bool((got.state.sum_a == want.state.sum_a).all()),
+                  "server_is_child": int(open(f"/proc/{server}/stat").read().rsplit(")", 1)[1].split()[1]) == os.getpid(),
+                  "server_cmdline_is_ours": open(f"/proc/{server}/cmdline", "rb").read() == own,
+                  "worker_parent_is_server": int(open(f"/proc/{pool.pids()[0]}/stat").read().rsplit(")", 1)[1].split()[1]) == server}))
+pool.shutdown()
+"""
+
+
+@pytest.mark.parametrize("before", ["nothing", "embree"])
+def test_a_command_forks_its_fork_server_from_itself_unless_embree_is_loaded(before):
+    """`paintfarm serve`, `batch` and `render` fork the fork server from themselves (it imports
+    nothing again); once Embree's device threads run in the process it is spawned as before."""
+    import json
+    import subprocess
+    from pathlib import Path
+    if before == "embree":
+        from tracer import embree_available
+        if not embree_available():
+            pytest.skip("no Embree here")
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", _FORKED, before], cwd=root, check=True,
+                         capture_output=True, text=True, timeout=300).stdout
+    got = json.loads(out.strip().splitlines()[-1])
+    forked = before == "nothing"
+    assert got == {"forked": forked, "again": False, "same_bits": True, "server_is_child": True,
+                   "server_cmdline_is_ours": forked, "worker_parent_is_server": True}, got
