@@ -34,11 +34,20 @@ def test_the_cases_cover_every_feature():
     assert len(set(features)) >= 7
 
 
+#: Cases rendered here through Embree only, where it loads (the next test): the built-in
+#: cornell.json, whose feature set through the float64 BVH no other test compiles. Its linear
+#: loop of triangles is cornell_quad's too.
+EMBREE_ONLY = {"cornell.json"}
+
+
 def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
+    from tracer import embree_available
     base = np.load(DATA / "kernel_variants_base.npz")
     cases = _cases()
     assert sorted(base.files) == sorted(cases)
     for name, d in cases.items():
+        if name in EMBREE_ONLY and embree_available():
+            continue
         image = render(parse_scene(d), backend="bvh").image()
         assert np.isfinite(image).all() and image.max() > 0.0, name
         assert np.array_equal(image, base[name]), name
