@@ -15,11 +15,11 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
-from service.auth.tokens import Caller, get_caller
+from service.auth.tokens import Caller
+from service.api.deps import BatchesDep, PageDep, get_caller
 from service.course.assignment import Assignment, AssignmentError, parse_assignment
 from service.course.batches import Batch, BatchManager, BatchNotFound, BatchOptions
 from tracer import SceneError, parse_scene
-from service.api.deps import BatchesDep, PageDep
 from service.errors import ApiError, error_responses, validation_lines
 from service.jobs.manager import JobConflict
 from service.api.media import CSVResponse, JSONBytes, PNGResponse

@@ -6,9 +6,8 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 
-from service.auth.tokens import CallerDep, get_caller
+from service.api.deps import CallerDep, Manager, get_caller
 from service.jobs.denoise import DenoiseUnavailable
-from service.api.deps import Manager
 from service.errors import ApiError, error_responses
 from service.jobs.manager import JobConflict
 from service.api.media import PNGResponse

@@ -12,8 +12,7 @@ import json
 
 from fastapi import APIRouter
 
-from service.auth.tokens import CallerDep
-from service.api.deps import Manager, SettingsDep
+from service.api.deps import CallerDep, Manager, SettingsDep
 from service.errors import error_responses
 from service.api.media import EventStreamResponse
 from service.jobs.views import job_view

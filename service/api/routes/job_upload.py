@@ -25,11 +25,10 @@ from starlette.routing import Match
 
 from tracer import SceneError
 
-from service.api.deps import Manager, SettingsDep
+from service.api.deps import CallerDep, Manager, SettingsDep, get_caller
 from service.api.routes.jobs import admit
 from service.api.scene_schema import parse_request_scene
 from service.api.schemas import JobOptions
-from service.auth.tokens import CallerDep, get_caller
 from service.errors import ApiError, validation_lines
 from service.jobs import job_files
 from service.jobs.limits import scene_errors

@@ -19,8 +19,8 @@ from pydantic import TypeAdapter
 from tracer import SceneError
 
 from service.auth import quotas
-from service.auth.tokens import Caller, CallerDep, get_caller
-from service.api.deps import Manager, SettingsDep
+from service.auth.tokens import Caller
+from service.api.deps import CallerDep, Manager, SettingsDep, get_caller
 from service.errors import ApiError, error_responses
 from service.jobs.limits import scene_errors, scene_limits
 from service.jobs.manager import FINISHED, JobConflict, JobNotFound, JobStatus
