@@ -101,6 +101,8 @@ def cmd_batch(args) -> None:
         _fail(["--reference and --reference-scene: give one of them"])
     if args.server:
         return _remote(args, options, source, out)
+    if not source.exists():  # before the imports and the workers: an answer at once
+        _fail([f"SUBMISSIONS: {source} does not exist"])
 
     from tracer import SceneError, load_scene
     from workers import LocalPool, lifeline
@@ -121,8 +123,6 @@ def cmd_batch(args) -> None:
             _fail([f"--reference-scene: {e}" for e in err.errors])
     if args.reference and not Path(args.reference).is_file():
         _fail([f"--reference: {args.reference} is not a file"])
-    if not source.exists():
-        _fail([f"SUBMISSIONS: {source} does not exist"])
     stop_on_sigterm()
     state = Path(tempfile.mkdtemp(prefix="paintfarm-batch-"))
     settings = Settings.from_env(data_dir=state, workers=args.workers, prewarm=False)
