@@ -12,8 +12,10 @@ from tracer import read_image
 
 def test_concurrent_previews_match_their_etags(server, tmp_path):
     with server.client() as c:
-        # Many small passes (1, 2, 4, ... spp) and small tiles: passes land while viewers poll.
-        job = c.post("/jobs", json={"scene": room(48, 36, spp=96), "tile_size": 8}).json()
+        # Many small passes (1, 2, 4, ... 64 spp: nine) and small tiles: passes land while
+        # viewers poll. (With 96 spp, seven passes, a slow moment of a shared host once let
+        # the viewers see only one version.)
+        job = c.post("/jobs", json={"scene": room(48, 36, spp=256), "tile_size": 8}).json()
         seen: dict[str, set[bytes]] = {}
         errors = []
         stop = threading.Event()
