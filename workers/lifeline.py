@@ -60,10 +60,9 @@ WATCHDOG_INTERVAL_S = 0.5
 #: (seconds): short, so a service told to stop exits within its 2 s even mid-tile.
 STOP_GRACE_S = 0.5
 #: How long a stopping pool waits for an idle worker (no task sent to it) before it kills it:
-#: one in its loop reads the stop at once; one still starting (a replacement for a worker the
-#: same SIGTERM to the process group killed: a spawned one imports Numba for seconds, a forked
-#: one still loads its kernel) would otherwise hold the stop for all of STOP_GRACE_S, and it has
-#: nothing to lose.
+#: one in its loop reads the stop at once; one still starting (a replacement for a crashed
+#: worker: a spawned one imports Numba for seconds, a forked one still loads its kernel) would
+#: otherwise hold the stop for all of STOP_GRACE_S, and it has nothing to lose.
 IDLE_STOP_GRACE_S = 0.05
 #: The exit code multiprocessing gives a forked child once the fork server that reports it is gone
 #: (multiprocessing/popen_forkserver.py): the child died with the fork server.

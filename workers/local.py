@@ -279,7 +279,7 @@ class LocalPool:
         for i, w in enumerate(self._workers):
             if not w.process.is_alive():
                 try:
-                    if w.job is not None and w.respawn_at is None and w.conn.poll():
+                    if w.job is not None and w.conn.poll():
                         self._finish(w)  # it finished its tile, then died
                 except (EOFError, OSError):
                     pass
