@@ -24,10 +24,11 @@ the surface the ray leaves, or behind its origin in float64, is searched past.
 import math
 
 from llvmlite import ir
-from numba import types
+from numba import carray, types
 from numba.extending import intrinsic
 
 from .. import constants as C
+from ..embree import FRAME_SIZE, HANDLE_INTERSECT, HANDLE_OCCLUDED, HANDLE_SCENE
 from .codes import STACK_SLOT
 from .jit import kernel, shared_kernel
 from .triangles import ray_frame, triangle_distance
@@ -88,6 +89,17 @@ store_f32 = _store(ir.FloatType(), types.float32)
 store_u32 = _store(ir.IntType(32), types.uint32)
 load_f32 = _load(ir.FloatType(), types.float32)
 load_u32 = _load(ir.IntType(32), types.uint32)
+load_i64 = _load(ir.IntType(64), types.int64)
+
+
+@intrinsic
+def f64_pointer(typingctx, addr):
+    """addr as a float64 pointer, for numba.carray: an array view that holds no reference."""
+    sig = types.CPointer(types.float64)(addr)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
 
 
 @kernel
@@ -160,27 +172,35 @@ def leaving_tnear(ns, nt, leaving, t0, extent):
 def embree_closest(geometry, o, d, leaving, t_max):
     """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
     on the original coordinates."""
-    return embree_closest_in(geometry[6], geometry[15], geometry[16], geometry[STACK_SLOT],
-                             geometry[0].shape[0], o, d, leaving, t_max)
+    tris = geometry[6]
+    return embree_closest_in(tris.ctypes.data, tris.shape[0], tris.shape[1],
+                             geometry[15].ctypes.data, geometry[16].ctypes.data,
+                             rayhit_address(geometry[STACK_SLOT]), geometry[0].shape[0],
+                             o, d, leaving, t_max)
 
 
 @shared_kernel
-def embree_closest_in(tris, fr, handles, stack, ns, o, d, leaving, t_max):
-    """embree_closest on the arrays it reads. Called, not inlined: it is the same code in every
+def embree_closest_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving, t_max):
+    """embree_closest on the memory it reads. Called, not inlined: it is the same code in every
     kernel variant with triangles, so it compiles once (and is cached) instead of once per
-    variant and call site; its arguments are four arrays, not the geometry tuple, so a call
-    costs little beside Embree's own traversal."""
+    variant and call site. It takes addresses and sizes, not arrays: an array argument costs
+    an atomic reference count increment and decrement on each side of every call, which on a
+    1k-triangle mesh scene was 43% of the kernel's time (perf); the views made here from the
+    addresses hold no reference. The caller's arrays outlive the call (the scene holds them)."""
+    tris = carray(f64_pointer(tris_at), (nt, row))
+    fr = carray(f64_pointer(fr_at), FRAME_SIZE)
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return INF, -1
     extent = fr[9]
-    tnear = leaving_tnear(ns, tris.shape[0], leaving, t0, extent)
+    tnear = leaving_tnear(ns, nt, leaving, t0, extent)
     tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
-    ray = rayhit_address(stack)
     frame = ray_frame(d)
+    scene = load_i64(handles_at + 8 * HANDLE_SCENE)
+    intersect = load_i64(handles_at + 8 * HANDLE_INTERSECT)
     for _ in range(C.EMBREE_MAX_RETRIES + 1):
         write_ray(ray, r, d, t0, tnear, tfar)
-        call_embree(handles[1], handles[0], ray)
+        call_embree(intersect, scene, ray)
         if load_u32(ray + GEOM_ID) == INVALID_ID:
             return INF, -1
         prim = load_u32(ray + PRIM_ID)
@@ -202,13 +222,15 @@ def embree_occluded(geometry, o, d, leaving, t_max):
     """Does a triangle lie on the ray before t_max, short of it by Embree's rounding (so the
     target itself, at t_max, does not count)? Starts past the surface the ray leaves as
     embree_closest does."""
-    return embree_occluded_in(geometry[15], geometry[16], geometry[STACK_SLOT],
-                              geometry[0].shape[0], geometry[6].shape[0], o, d, leaving, t_max)
+    return embree_occluded_in(geometry[15].ctypes.data, geometry[16].ctypes.data,
+                              rayhit_address(geometry[STACK_SLOT]), geometry[0].shape[0],
+                              geometry[6].shape[0], o, d, leaving, t_max)
 
 
 @shared_kernel
-def embree_occluded_in(fr, handles, stack, ns, nt, o, d, leaving, t_max):
-    """embree_occluded on the arrays it reads; called, as embree_closest_in."""
+def embree_occluded_in(fr_at, handles_at, ray, ns, nt, o, d, leaving, t_max):
+    """embree_occluded on the memory it reads; called, as embree_closest_in."""
+    fr = carray(f64_pointer(fr_at), FRAME_SIZE)
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return False
@@ -217,8 +239,7 @@ def embree_occluded_in(fr, handles, stack, ns, nt, o, d, leaving, t_max):
     tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
     if not tfar > tnear:
         return False
-    ray = rayhit_address(stack)
     write_ray(ray, r, d, t0, tnear, tfar)
-    call_embree(handles[2], handles[0], ray)
+    call_embree(load_i64(handles_at + 8 * HANDLE_OCCLUDED), load_i64(handles_at + 8 * HANDLE_SCENE), ray)
     # rtcOccluded1 sets tfar to -inf on a hit.
     return load_f32(ray + TFAR) < 0.0

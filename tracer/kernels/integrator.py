@@ -37,6 +37,7 @@ from .environment import (ENV_CELL_PDF, ENV_COL_CDF, ENV_FRAME, ENV_ROW_CDF, ENV
                           ENV_TEXELS, env_pdf, env_radiance, env_sample)
 from .lens import thin_lens_ray
 from .jit import kernel
+from .borrow import borrowed, keep_alive
 from .bvh import bvh_closest, with_stack
 from .embree import embree_closest, embree_occluded
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
@@ -597,9 +598,12 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start,
                        sample_count, sum_a, sum_b, sum_sq, count, records):
     """trace_tile without a path log. Returns (rays traced, invalid samples)."""
-    return trace_tile(fparams, iparams, with_stack(geometry), materials, x0, y0, w, h,
-                      sample_start, sample_count, sum_a, sum_b, sum_sq, count, records,
-                      np.empty((0, LOG_FIELDS)), np.empty(3))
+    traced = with_stack(geometry)
+    out = trace_tile(fparams, iparams, borrowed(traced), borrowed(materials), x0, y0, w, h,
+                     sample_start, sample_count, sum_a, sum_b, sum_sq, count, records,
+                     np.empty((0, LOG_FIELDS)), np.empty(3))
+    keep_alive(traced)
+    return out
 
 
 @kernel
@@ -608,29 +612,35 @@ def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
     on a 1x1 tile and one sample), with its path written to log. Returns (radiance, rays)."""
     sums = np.zeros((3, 1, 1, 3))  # sum_a, sum_b, sum_sq of the 1x1 tile, not read
     last = np.empty(3)
-    rays, _ = trace_tile(fparams, iparams, with_stack(geometry), materials, px, py, 1, 1, s, 1,
-                         sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
+    traced = with_stack(geometry)
+    rays, _ = trace_tile(fparams, iparams, borrowed(traced), borrowed(materials), px, py, 1, 1,
+                         s, 1, sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
                          np.empty((1, 3), dtype=np.int64), log, last)
+    keep_alive(traced)
     return (last[0], last[1], last[2]), rays
 
 
 @kernel
 def closest_hits(geometry, origins, directions, t_out, id_out):
     """closest_hit for each row of origins and (unit) directions, from no surface."""
-    traced = with_stack(geometry)
+    owner = with_stack(geometry)
+    traced = borrowed(owner)
     for r in range(origins.shape[0]):
         o = (origins[r, 0], origins[r, 1], origins[r, 2])
         d = (directions[r, 0], directions[r, 1], directions[r, 2])
         t_out[r], id_out[r] = closest_hit(traced, o, d, -1, False)
+    keep_alive(owner)
 
 
 @kernel
 def shadow_rays(geometry, origins, directions, leaving, inward, targets, visible, closest):
     """For checks: light_visible and closest_hit's id for each row (origin, unit direction, the
     surface it leaves and whether it enters it, target object id)."""
-    traced = with_stack(geometry)
+    owner = with_stack(geometry)
+    traced = borrowed(owner)
     for r in range(origins.shape[0]):
         o = (origins[r, 0], origins[r, 1], origins[r, 2])
         d = (directions[r, 0], directions[r, 1], directions[r, 2])
         visible[r] = light_visible(traced, o, d, leaving[r], inward[r], targets[r])
         closest[r] = closest_hit(traced, o, d, leaving[r], inward[r])[1]
+    keep_alive(owner)
