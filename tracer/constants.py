@@ -41,6 +41,10 @@ DIM_LIGHT_CHOICE = 6  # which light next-event estimation samples
 #: samples one light, the environment being one of them.
 DIM_LENS_U = 0        # offsets from that first free dimension
 DIM_LENS_V = 1
+#: kernels.sampling.sample_pair reads the dimensions (d, d + 1) of an even d as one Sobol' pair.
+_PAIR_STARTS = (DIM_PIXEL_X, DIM_FIRST_BOUNCE, DIMS_PER_BOUNCE, DIM_BSDF_U, DIM_LIGHT_U, DIM_LENS_U)
+if any(d % 2 for d in _PAIR_STARTS):
+    raise ValueError("a sample pair must start at an even dimension")
 
 #: Halton uses one prime base per dimension for this many dimensions (~30 bounces); deeper
 #: dimensions fall back to the pseudo-random sampler, as pbrt's Halton does past its table.

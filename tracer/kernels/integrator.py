@@ -41,7 +41,7 @@ from .borrow import borrowed, keep_alive
 from .bvh import bvh_closest, with_stack
 from .embree import embree_closest, embree_occluded
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
-from .sampling import pixel_key, sample_dim, sample_key
+from .sampling import pixel_key, sample_dim, sample_key, sample_pair
 from .shapes import plane_distance, sphere_distance
 from .triangles import ray_frame, triangle_distance, triangle_normal, triangle_point
 from .vec import add, dot, madd, max_abs, max_component, mul, normalize, scale, sub
@@ -374,18 +374,15 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
             pix_key = pixel_key(seed_hash, py * width + px)
             for s in range(sample_start, sample_start + sample_count):
                 smp_key = sample_key(pix_key, s)
-                ux = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
-                uy = sample_dim(sampler, pix_key, smp_key, s, C.DIM_PIXEL_Y)
+                ux, uy = sample_pair(sampler, pix_key, smp_key, s, C.DIM_PIXEL_X)
                 d = camera_direction(fparams, width, height, px + ux, py + uy)
 
                 o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1],
                      fparams[codes.P_CAM_POS + 2])
                 if HAS_THIN_LENS:
                     lens_dim = iparams[codes.I_LENS_DIM]
-                    o, d = thin_lens_ray(
-                        fparams, o, d,
-                        sample_dim(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_U),
-                        sample_dim(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_V))
+                    lu, lv = sample_pair(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_U)
+                    o, d = thin_lens_ray(fparams, o, d, lu, lv)
                 throughput = (1.0, 1.0, 1.0)
                 radiance = (0.0, 0.0, 0.0)
                 leaving = -1
@@ -489,19 +486,17 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         albedo = refl
                         o = spawn(p, nf, t, nf)
                         if HAS_NEE and max_component(albedo) > 0.0:
+                            lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
                             wi, light, direct, lit = light_sample(
                                 geometry, emissions, o, nf, albedo, dmode,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
-                                mk, 0.0, refl, refl, d, 1.0)
+                                lu, lv, mk, 0.0, refl, refl, d, 1.0)
                             if lit:
                                 rays += 1
                                 if light_visible(geometry, o, wi, hit, not entering, light):
                                     radiance = add(radiance, mul(throughput, direct))
-                        d, wfactor, pdf, _ = sample_diffuse(
-                            nf, sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U),
-                            sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_V), dmode)
+                        bu, bv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U)
+                        d, wfactor, pdf, _ = sample_diffuse(nf, bu, bv, dmode)
                         throughput = mul(throughput, scale(albedo, wfactor))
                         bsdf_pdf = pdf if HAS_NEE else 0.0
                     elif HAS_MIRROR and mk == codes.MAT_MIRROR:
@@ -526,20 +521,18 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         else:
                             o = spawn(p, nf, t, nf)
                             if HAS_NEE:
+                                lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
                                 wi, light, direct, lit = light_sample(
                                     geometry, emissions, o, nf, spec, dmode,
                                     sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
-                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U),
-                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_V),
-                                    mk, alpha, eta_c, k_c, wo, eta_rel)
+                                    lu, lv, mk, alpha, eta_c, k_c, wo, eta_rel)
                                 if lit:
                                     rays += 1
                                     if light_visible(geometry, o, wi, hit, not entering, light):
                                         radiance = add(radiance, mul(throughput, direct))
+                            bu, bv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U)
                             d, weight, pdf, refracted = glossy_sample(
-                                mk, alpha, eta_rel, eta_c, k_c, spec, nf, wo,
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U),
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_V),
+                                mk, alpha, eta_rel, eta_c, k_c, spec, nf, wo, bu, bv,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_CHOICE))
                             throughput = mul(throughput, weight)
                             bsdf_pdf = pdf if HAS_NEE and not refracted else 0.0

@@ -17,7 +17,7 @@ import numpy as np
 from .. import constants as C
 from . import codes
 from .jit import kernel, shared_kernel
-from .sobol import sobol_dim
+from .sobol import sobol_dim, sobol_pair
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -94,8 +94,8 @@ def radical_inverse(base, index):
     return min(reversed_digits * inv_base_m, C.ONE_MINUS_EPSILON)
 
 
-@shared_kernel
-def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
+@kernel
+def one_dim(sampler, pix_key, smp_key, sample_index, dim):
     """Dimension dim of sample sample_index of the pixel whose hash is pix_key; in [0, 1)."""
     if sampler == codes.SAMPLER_SOBOL:
         return sobol_dim(pix_key, sample_index, dim)
@@ -112,3 +112,20 @@ def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
         return min(x, C.ONE_MINUS_EPSILON)
     return radical_inverse(PAINTERLY_BASES[dim & 1], sample_index + 1 + (dim >> 1))
 
+
+@shared_kernel
+def sample_dim(sampler, pix_key, smp_key, sample_index, dim):
+    """Dimension dim of sample sample_index of the pixel whose hash is pix_key; in [0, 1)."""
+    return one_dim(sampler, pix_key, smp_key, sample_index, dim)
+
+
+@shared_kernel
+def sample_pair(sampler, pix_key, smp_key, sample_index, dim):
+    """(sample_dim of dim, of dim + 1) for an even dim, bit for bit, in one call: a pair is what
+    a 2D warp reads (the pixel, a direction, a light point, the lens), and the Sobol' sampler
+    derives both coordinates from one shuffled index and pair key (the sampler was 28% of the
+    room's kernel time, perf; computing the pair's keys once per pair saves a third of it)."""
+    if sampler == codes.SAMPLER_SOBOL:
+        return sobol_pair(pix_key, sample_index, dim)
+    return (one_dim(sampler, pix_key, smp_key, sample_index, dim),
+            one_dim(sampler, pix_key, smp_key, sample_index, dim + 1))

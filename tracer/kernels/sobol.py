@@ -141,3 +141,11 @@ def sobol_dim(pix_key, sample_index, dim):
     shuffled, pair_key = _pair_keys(pix_key, sample_index, dim >> 1)
     return _to_unit(_coordinate(shuffled, pair_key, dim & 1))
 
+
+@kernel
+def sobol_pair(pix_key, sample_index, dim):
+    """Dimensions dim and dim + 1 (dim even: one pair) of sample sample_index: the two values of
+    sobol_dim, bit for bit, with the pair's shuffled index and key computed once."""
+    shuffled, pair_key = _pair_keys(pix_key, sample_index, dim >> 1)
+    return (_to_unit(_coordinate(shuffled, pair_key, 0)),
+            _to_unit(_coordinate(shuffled, pair_key, 1)))
