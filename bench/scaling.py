@@ -60,6 +60,21 @@ def wavy_grid(rows: int, cols: int) -> trimesh.Trimesh:
     return trimesh.Trimesh(v, faces, process=False)
 
 
+#: The OBJ model: an icosphere subdivided 6 times (20 * 4^6 triangles), its surface bumped.
+BLOB_SUBDIVISIONS = 6
+BLOB_TRIANGLES = 20 * 4 ** BLOB_SUBDIVISIONS
+
+
+def blob() -> trimesh.Trimesh:
+    """A closed, bumpy ball of BLOB_TRIANGLES triangles on the room's floor: a watertight model
+    with curvature everywhere, unlike the height-field grids."""
+    m = trimesh.creation.icosphere(subdivisions=BLOB_SUBDIVISIONS)
+    v = m.vertices
+    bump = 1.0 + 0.08 * np.sin(7 * v[:, 0]) * np.sin(9 * v[:, 1]) * np.sin(8 * v[:, 2])
+    v = v * (0.45 * bump)[:, None] + np.array([0.0, -0.5, 0.3])
+    return trimesh.Trimesh(v, m.faces, process=False)
+
+
 def random_spheres(n: int, seed: int = 1) -> list:
     rng = np.random.default_rng(seed)
     c = rng.uniform([-0.9, -0.9, -0.9], [0.9, 0.4, 1.5], (n, 3))
@@ -168,6 +183,11 @@ def main() -> None:
                      args.spp, f"grid_{n}")
         (folder / f"grid_{n}.json").write_text(json.dumps(scene))
         rows.append((f"{n} triangles", folder / f"grid_{n}.json", n))
+    blob().export(folder / "blob.obj")  # an OBJ model, as students bring them
+    scene = room([{"type": "mesh", "file": "blob.obj", "material": WHITE}], args.size, args.spp,
+                 "blob_obj")
+    (folder / "blob_obj.json").write_text(json.dumps(scene))
+    rows.append((f"{BLOB_TRIANGLES} triangles, OBJ", folder / "blob_obj.json", BLOB_TRIANGLES))
     spheres = room(random_spheres(10_000), args.size, args.spp, "spheres_10k")
     (folder / "spheres_10k.json").write_text(json.dumps(spheres))
     rows.append(("10k spheres", folder / "spheres_10k.json", 0))
