@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 
 import httpx
@@ -21,6 +22,9 @@ CHROMIUM = os.environ.get("PAINTFARM_CHROMIUM", "/usr/bin/chromium")
 VIEWPORT = {"width": 1366, "height": 768}
 #: How long a tiny job may take on 2 busy cores (on an empty kernel cache, its compile included).
 JOB_TIMEOUT_MS = 120_000
+#: How long the cancel test holds back the cancel's answer: time for the job to stop and its
+#: end event to reach the page first.
+CANCEL_ANSWER_DELAY_S = 3.0
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(),
                                 reason=f"needs Chromium at {CHROMIUM} (apt-get install chromium)")
@@ -175,6 +179,18 @@ def test_invalid_scene_shows_field_errors_and_keeps_the_editor(server, page):
 
 
 def test_cancel_from_the_job_page(server, page):
+    """The cancel's answer (the job still running: cancelling takes effect a moment later) is
+    held back until after the job's end event, as a loaded server can make it: the page keeps
+    the newer view, though the end event has closed its stream."""
+    answered = []
+
+    def late_answer(route):
+        answer = route.fetch()
+        time.sleep(CANCEL_ANSWER_DELAY_S)
+        route.fulfill(response=answer)
+        answered.append(answer.json()["status"])
+
+    page.route("**/cancel", late_answer)
     with server.client() as c:
         job = c.post("/jobs", json={"scene": room(96, 96, spp=100_000), "name": "long"}).json()
         page.goto(f"/ui/jobs/{job['id']}")
@@ -182,6 +198,11 @@ def test_cancel_from_the_job_page(server, page):
         expect(page.locator("#image")).to_be_visible(timeout=JOB_TIMEOUT_MS)
         page.click("#cancel")
         expect(page.locator("#status .badge")).to_have_text("canceled", timeout=JOB_TIMEOUT_MS)
+        while not answered:
+            page.wait_for_timeout(50)
+        page.wait_for_timeout(500)  # the held-back answer, "running", reaches the page
+        assert answered == ["running"]
+        assert page.inner_text("#status .badge") == "canceled"
         expect(page.locator("#stats")).to_contain_text("canceled")
         expect(page.locator("#cancel")).to_be_hidden()
         assert c.get(f"/jobs/{job['id']}").json()["stop_reason"] == "canceled"

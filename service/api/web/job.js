@@ -82,6 +82,9 @@ function stat(dl, name, value) {
 }
 
 function show(view) {
+  // An answer can land after a newer event (under load, a cancel's answer after the job's end
+  // event, which closed the stream): never step back to an older view.
+  if (job && view.id === job.id && view.updated_at < job.updated_at) return;
   job = view;
   const p = view.progress;
   document.title = `${view.name} · paintfarm`;
