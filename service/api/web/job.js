@@ -83,8 +83,8 @@ function stat(dl, name, value) {
 
 function show(view) {
   // An answer can land after a newer event (under load, a cancel's answer after the job's end
-  // event, which closed the stream): never step back to an older view.
-  if (job && view.id === job.id && view.updated_at < job.updated_at) return;
+  // event, which closed the stream): a finished job never steps back to an unfinished view.
+  if (job && FINISHED.has(job.status) && !FINISHED.has(view.status)) return;
   job = view;
   const p = view.progress;
   document.title = `${view.name} · paintfarm`;
