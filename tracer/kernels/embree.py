@@ -186,7 +186,8 @@ def embree_closest_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leavin
     variant and call site. It takes addresses and sizes, not arrays: an array argument costs
     an atomic reference count increment and decrement on each side of every call, which on a
     1k-triangle mesh scene was 43% of the kernel's time (perf); the views made here from the
-    addresses hold no reference. The caller's arrays outlive the call (the scene holds them)."""
+    addresses hold no reference. The caller's arrays outlive the call (the scene holds them)
+    and are C-contiguous (compile_scene makes them so, and the kernels' signatures say 'C')."""
     tris = carray(f64_pointer(tris_at), (nt, row))
     fr = carray(f64_pointer(fr_at), FRAME_SIZE)
     r, t0, t1 = clip(fr, o, d, t_max)
@@ -240,6 +241,7 @@ def embree_occluded_in(fr_at, handles_at, ray, ns, nt, o, d, leaving, t_max):
     if not tfar > tnear:
         return False
     write_ray(ray, r, d, t0, tnear, tfar)
-    call_embree(load_i64(handles_at + 8 * HANDLE_OCCLUDED), load_i64(handles_at + 8 * HANDLE_SCENE), ray)
+    call_embree(load_i64(handles_at + 8 * HANDLE_OCCLUDED), load_i64(handles_at + 8 * HANDLE_SCENE),
+                ray)
     # rtcOccluded1 sets tfar to -inf on a hit.
     return load_f32(ray + TFAR) < 0.0
