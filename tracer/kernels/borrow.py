@@ -44,4 +44,3 @@ def keep_alive(typingctx, value):
         return context.get_dummy_value()
 
     return types.none(value), codegen
-

@@ -28,7 +28,8 @@ from numba import carray, types
 from numba.extending import intrinsic
 
 from .. import constants as C
-from ..embree import FRAME_SIZE, HANDLE_INTERSECT, HANDLE_OCCLUDED, HANDLE_SCENE
+from ..embree import (FRAME_EXTENT, FRAME_HI, FRAME_LO, FRAME_ORIGIN, FRAME_SIZE, HANDLE_INTERSECT,
+                      HANDLE_OCCLUDED, HANDLE_SCENE)
 from .codes import STACK_SLOT
 from .jit import kernel, shared_kernel
 from .triangles import ray_frame, triangle_distance
@@ -92,6 +93,12 @@ load_u32 = _load(ir.IntType(32), types.uint32)
 load_i64 = _load(ir.IntType(64), types.int64)
 
 
+@kernel
+def handle(handles_at, slot):
+    """Entry slot (HANDLE_*) of geometry[16], the per-process Embree handles, at handles_at."""
+    return load_i64(handles_at + 8 * slot)
+
+
 @intrinsic
 def f64_pointer(typingctx, addr):
     """addr as a float64 pointer, for numba.carray: an array view that holds no reference."""
@@ -113,13 +120,13 @@ def rayhit_address(stack):
 def clip(fr, o, d, t_max):
     """(ray origin in the rebased frame, where the ray enters the triangles' box, where it leaves
     it or t_max if sooner); entry > exit when it misses the box."""
-    r = (o[0] - fr[0], o[1] - fr[1], o[2] - fr[2])
+    r = (o[0] - fr[FRAME_ORIGIN], o[1] - fr[FRAME_ORIGIN + 1], o[2] - fr[FRAME_ORIGIN + 2])
     t0 = 0.0
     t1 = t_max
     for a in range(3):
         inv = 1.0 / d[a]
-        tn = (fr[3 + a] - r[a]) * inv
-        tf = (fr[6 + a] - r[a]) * inv
+        tn = (fr[FRAME_LO + a] - r[a]) * inv
+        tf = (fr[FRAME_HI + a] - r[a]) * inv
         if tn > tf:
             tn, tf = tf, tn
         t0 = tn if tn > t0 else t0  # NaN (a zero component in the slab's plane) keeps t0
@@ -193,12 +200,11 @@ def embree_closest_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leavin
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return INF, -1
-    extent = fr[9]
+    extent = fr[FRAME_EXTENT]
     tnear = leaving_tnear(ns, nt, leaving, t0, extent)
     tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
     frame = ray_frame(d)
-    scene = load_i64(handles_at + 8 * HANDLE_SCENE)
-    intersect = load_i64(handles_at + 8 * HANDLE_INTERSECT)
+    scene, intersect = handle(handles_at, HANDLE_SCENE), handle(handles_at, HANDLE_INTERSECT)
     for _ in range(C.EMBREE_MAX_RETRIES + 1):
         write_ray(ray, r, d, t0, tnear, tfar)
         call_embree(intersect, scene, ray)
@@ -235,13 +241,12 @@ def embree_occluded_in(fr_at, handles_at, ray, ns, nt, o, d, leaving, t_max):
     r, t0, t1 = clip(fr, o, d, t_max)
     if not t0 <= t1:
         return False
-    extent = fr[9]
+    extent = fr[FRAME_EXTENT]
     tnear = leaving_tnear(ns, nt, leaving, t0, extent)
     tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
     if not tfar > tnear:
         return False
     write_ray(ray, r, d, t0, tnear, tfar)
-    call_embree(load_i64(handles_at + 8 * HANDLE_OCCLUDED), load_i64(handles_at + 8 * HANDLE_SCENE),
-                ray)
+    call_embree(handle(handles_at, HANDLE_OCCLUDED), handle(handles_at, HANDLE_SCENE), ray)
     # rtcOccluded1 sets tfar to -inf on a hit.
     return load_f32(ray + TFAR) < 0.0
