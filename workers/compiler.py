@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from . import lifeline
 from tracer import CompiledScene, Features, warm_up
-from tracer.specialise import kernel_ready
+from tracer.specialise import kernel_features, kernel_ready
 
 
 def _lower_priority(nice: int) -> None:
@@ -61,7 +61,7 @@ class KernelCompiler:
     def ensure(self, scene: CompiledScene) -> Future:
         """A future done once the scene's kernel is in the disk cache (its result: seconds the
         compile took, 0.0 when nothing was compiled). Failed compiles are tried again."""
-        features = scene.features
+        features = kernel_features(scene.features)  # scenes that share a variant share its compile
         with self._lock:
             known = self._compiles.get(features)
             if known is not None and not (known.done() and known.exception() is not None):

@@ -1,0 +1,67 @@
+"""What compiling a feature flag into a scene's kernel costs a scene that does not use it: the
+scene rendered with its own variant and with the flags turned on, alternating, samples/s of
+each, and whether the two give the same bits.
+
+    .venv/bin/python bench/flag_cost.py smallpaint.json conductor,rough_glass,checkerboard,images
+    .venv/bin/python bench/flag_cost.py ../shared/scenes/cornell_quad.json spheres,mirror,glass
+
+SCENE: a built-in name or a path. FLAGS: tracer.compile.Features field names. The variants
+compile on first use (tens of seconds each); the figures are of the second and later renders.
+tracer.specialise.ALWAYS_COMPILED rests on what this prints for smallpaint's materials.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tracer import compile_scene, parse_scene  # noqa: E402
+from tracer.scenes import __file__ as _builtin  # noqa: E402
+from tracer.specialise import kernel_features  # noqa: E402
+from tracer.tiles import render_tile  # noqa: E402
+
+
+def _scene(name: str, width: int, height: int, spp: int):
+    path = Path(name) if Path(name).exists() else Path(_builtin).parent / name
+    data = json.loads(path.read_text())
+    data.setdefault("render", {}).update(width=width, height=height, spp=spp)
+    return compile_scene(parse_scene(data, base_dir=path.parent))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scene")
+    ap.add_argument("flags", help="comma-separated Features fields to turn on")
+    ap.add_argument("--size", default="128x96")
+    ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    width, height = map(int, args.size.split("x"))
+    own = _scene(args.scene, width, height, args.spp)
+    more = dataclasses.replace(own, features=dataclasses.replace(
+        own.features, **{f: True for f in args.flags.split(",")}))
+    print(f"{args.scene}: own variant {kernel_features(own.features).tag()}, "
+          f"with the flags {kernel_features(more.features).tag()}")
+    images = {}
+    for label, scene in (("own", own), ("flags on", more)):  # compile (or load) both first
+        images[label] = render_tile(scene, 0, 0, width, height, 0, args.spp).state
+    same = all(np.array_equal(getattr(images["own"], k), getattr(images["flags on"], k))
+               for k in ("sum_a", "sum_b", "sum_sq", "count"))
+    print(f"same bits: {same}")
+    for rep in range(args.repeat):
+        for label, scene in (("own", own), ("flags on", more)):
+            t0 = time.perf_counter()
+            render_tile(scene, 0, 0, width, height, 0, args.spp)
+            rate = width * height * args.spp / (time.perf_counter() - t0)
+            print(f"  run {rep}: {label:8s} {rate / 1e3:7.0f} ksamples/s")
+
+
+if __name__ == "__main__":
+    main()
