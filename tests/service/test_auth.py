@@ -1,17 +1,22 @@
 """Tokens, roles, ownership, quotas and the rate limit, against a real server."""
+import contextlib
+import io
 import json
-import subprocess
-import sys
 
 import httpx
 
-from tests.service.conftest import ROOT, room, wait_job
+from service import cli
+from tests.service.conftest import room, wait_job
 
 
 def token(data_dir, *args) -> str:
-    out = subprocess.run([sys.executable, "-m", "service.cli", "token", *args, "--data-dir",
-                          str(data_dir)], cwd=ROOT, check=True, capture_output=True, text=True)
-    return out.stdout.strip()
+    """`paintfarm token ARGS --data-dir DATA_DIR`'s output, run in this process (the command's
+    own main(): a process of its own cost ~0.8 s of CPU for its imports, 21 times a run;
+    test_hotpath runs it as a process)."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        cli.main(["token", *args, "--data-dir", str(data_dir)])
+    return out.getvalue().strip()
 
 
 def bearer(t: str) -> dict:
