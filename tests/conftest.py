@@ -25,6 +25,13 @@ LEFTOVER_GRACE_S = 5.0
 _TOKEN = f"{os.getpid()}-{uuid.uuid4().hex[:12]}"
 os.environ[LEFTOVER_MARKER] = _TOKEN
 
+# The servers and commands the tests start run their workers and compiles at the test processes'
+# priority, not the service's default nice 10: on two cores, a niced compile shares a core with
+# two busy processes of nice 0 (schemathesis and its server, say) at about a tenth of a core, so
+# a browser test waiting on a 25 s compile could wait past its 120 s timeout. The niceness itself
+# is tested in tests/workers/test_nice.py.
+os.environ.setdefault("PAINTFARM_WORKER_NICE", "0")
+
 
 def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
     """(pid, command line) of the live processes started by this session, itself left out."""
