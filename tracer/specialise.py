@@ -36,14 +36,14 @@ _FLAGS = {"spheres": "HAS_SPHERES", "planes": "HAS_PLANES", "diffuse": "HAS_DIFF
           "conductor": "HAS_CONDUCTOR", "rough_glass": "HAS_ROUGH_GLASS",
           "checkerboard": "HAS_CHECKERBOARD", "images": "HAS_IMAGES"}
 #: Flags every variant has on, whatever the scene: smallpaint's shapes and materials. Their code
-#: costs a scene without them nothing: the room renders the same bits at the same samples/s
-#: with conductors, rough glass and both textures compiled in as without them (alternating, three
-#: runs each: 453-468 against 454-462 ksamples/s, `docs/performance.md`, "Which flags a kernel is
-#: specialised on"), while every combination of them was a compile of its own (10-30 s): six
-#: scenes of spheres, planes, diffuse, mirrors, glass and lights in different mixes were six
-#: compiles, now one. The other flags change what a sample computes (next-event estimation, the
-#: lens, the sky, how triangles are traced) or add a lot of code (conductors, rough glass,
-#: textures), and each stays the scene's own.
+#: costs a scene without them nothing: cornell_quad, a diffuse furnace, materials.json and
+#: textures_env_dof rendered the same bits at the same samples/s with the ones they lack
+#: compiled in (`bench/flag_cost.py`; docs/performance.md, "Which flags a kernel is specialised
+#: on"), while every mix of them was a compile of its own (10-30 s): the cold-start bench's
+#: spheres of diffuse, of mirrors and of glass were three compiles, now one (the room's). The
+#: other flags change what a sample computes (next-event estimation, the lens, the sky, how
+#: triangles are traced) or add much code (conductors, rough glass, textures: the room's kernel
+#: compiled in 41.8 s with them instead of 28.1 s), and each stays the scene's own.
 ALWAYS_COMPILED = ("spheres", "planes", "diffuse", "mirror", "glass", "emission")
 _loaded: dict[Features, object] = {}
 _loading = threading.Lock()  # one import (and compile) of a variant at a time per process
