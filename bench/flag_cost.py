@@ -7,7 +7,9 @@ each, and whether the two give the same bits.
 
 SCENE: a built-in name or a path. FLAGS: tracer.compile.Features field names. The variants
 compile on first use (tens of seconds each); the figures are of the second and later renders.
-tracer.specialise.ALWAYS_COMPILED rests on what this prints for smallpaint's materials.
+Every variant here has tracer.specialise.ALWAYS_COMPILED on, so FLAGS among those change
+nothing; the figures behind ALWAYS_COMPILED were measured at 0a439f3, before it, with this
+script's kernel_features replaced by the identity (docs/performance.md).
 """
 from __future__ import annotations
 
