@@ -24,14 +24,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tracer import compile_scene, parse_scene  # noqa: E402
-from tracer.scenes import __file__ as _builtin  # noqa: E402
+from tracer import compile_scene, parse_scene, scene_path  # noqa: E402
 from tracer.specialise import kernel_features  # noqa: E402
 from tracer.tiles import render_tile  # noqa: E402
 
 
 def _scene(name: str, width: int, height: int, spp: int):
-    path = Path(name) if Path(name).exists() else Path(_builtin).parent / name
+    path = scene_path(name)
     data = json.loads(path.read_text())
     data.setdefault("render", {}).update(width=width, height=height, spp=spp)
     return compile_scene(parse_scene(data, base_dir=path.parent))
