@@ -10,6 +10,13 @@ checkout at --tree (default: this one; give an older checkout to compare):
       first) and for a scene of features no built-in scene has (spheres of glass);
   (c) the same fresh service, six jobs of six distinct feature sets POSTed at once
       (tests/data/feature_scenes.json): seconds from the POST to each one's first PNG.
+After the install step (`paintfarm warm --universal-only`, timed once, into a fresh cache that
+every measurement below shares; no scene's own kernel is in it):
+  (d) `paintfarm render`, 1 spp, of every built-in scene and of the example course's conductors
+      and textures: each command's wall time, start to image written (their own kernels compile
+      in the background and are abandoned when the command ends);
+  (e) a fresh `paintfarm serve` on that cache, the six feature sets and the course's conductors
+      POSTed at once: seconds to each one's first PNG.
 """
 from __future__ import annotations
 
@@ -33,17 +40,32 @@ from tests.service.conftest import Server  # noqa: E402
 SCENES = json.loads((ROOT / "tests" / "data" / "feature_scenes.json").read_text())
 
 
+#: Scenes of (d) and (e) beyond the built-in ones: the course's conductors and rough glass, and
+#: its textured mesh.
+COURSE_SCENES = {"oscar": ROOT / "examples" / "course" / "oscar.json",
+                 "lena": ROOT / "examples" / "course" / "lena" / "scene.json"}
+
+
 def fresh_env(tmp: Path) -> dict:
     cache = Path(tempfile.mkdtemp(dir=tmp, prefix="cache-"))
     return {**os.environ, "PAINTFARM_CACHE_DIR": str(cache)}
 
 
-def cli_render(tree: Path, tmp: Path) -> float:
+def cli_render(tree: Path, tmp: Path, scene: str = "smallpaint.json", env: dict | None = None) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "service.cli", "render", "smallpaint.json", "--spp", "1",
+    subprocess.run([sys.executable, "-m", "service.cli", "render", str(scene), "--spp", "1",
                     "--workers", "2", "--quiet", "-o", str(tmp / "a.png")], cwd=tree,
-                   env=fresh_env(tmp), check=True, stdout=subprocess.DEVNULL)
+                   env=env or fresh_env(tmp), check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
+
+
+def warmed_env(tree: Path, tmp: Path) -> tuple[dict, float]:
+    """A fresh cache after the install step (`paintfarm warm --universal-only`); its seconds."""
+    env = fresh_env(tmp)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "service.cli", "warm", "--universal-only"], cwd=tree,
+                   env=env, check=True, stdout=subprocess.DEVNULL)
+    return env, time.perf_counter() - t0
 
 
 def first_images(client: httpx.Client, scenes: dict[str, dict], timeout: float = 600) -> dict:
@@ -67,9 +89,9 @@ def first_images(client: httpx.Client, scenes: dict[str, dict], timeout: float =
     return out
 
 
-def service(tree: Path, tmp: Path, scenes: dict[str, dict]) -> dict:
+def service(tree: Path, tmp: Path, scenes: dict[str, dict], env: dict | None = None) -> dict:
     data = Path(tempfile.mkdtemp(dir=tmp, prefix="data-"))
-    server = Server(data, workers=2, env=fresh_env(tmp), root=tree).start()
+    server = Server(data, workers=2, env=env or fresh_env(tmp), root=tree).start()
     try:
         with httpx.Client(base_url=server.url, timeout=300) as client:
             return first_images(client, scenes)
@@ -86,7 +108,7 @@ def room() -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tree", type=Path, default=ROOT, help="checkout whose code runs")
-    ap.add_argument("--only", default="a,b,c", help="which measurements (a, b, c)")
+    ap.add_argument("--only", default="a,b,c,d,e", help="which measurements (a, b, c, d, e)")
     args = ap.parse_args()
     only = set(args.only.split(","))
     print(f"tree {args.tree}  machine {platform.machine()} {os.cpu_count()} cores  "
@@ -106,6 +128,26 @@ def main() -> None:
                   + ", ".join(f"{n} {t.get(n, 'timeout')}" for n in SCENES)
                   + f"; slowest POST answered in {t.pop('post_s')} s; last first PNG "
                   f"{max(t.values(), default=float('nan'))} s", flush=True)
+        if only & {"d", "e"}:
+            env, seconds = warmed_env(args.tree, tmp)
+            print(f"install step: paintfarm warm --universal-only {seconds:.1f} s", flush=True)
+            if "d" in only:
+                from tracer import builtin_scenes
+                for name in [*sorted(builtin_scenes()), *COURSE_SCENES]:
+                    scene = COURSE_SCENES.get(name, name)
+                    print(f"(d) paintfarm render {name}, 1 spp, after the install step: "
+                          f"{cli_render(args.tree, tmp, scene, env):.1f} s", flush=True)
+            if "e" in only:
+                scenes = dict(SCENES)
+                for name, path in [("oscar", COURSE_SCENES["oscar"])]:  # lena's files need an upload
+                    d = json.loads(path.read_text())
+                    d["render"].update(width=64, height=64, spp=4)
+                    scenes[name] = d
+                t = service(args.tree, tmp, scenes, env)
+                print("(e) fresh service after the install step, 7 scenes POSTed at once -> first "
+                      "PNG each (s): " + ", ".join(f"{n} {t.get(n, 'timeout')}" for n in scenes)
+                      + f"; slowest POST answered in {t.pop('post_s')} s; last first PNG "
+                      f"{max(t.values(), default=float('nan'))} s", flush=True)
 
 
 if __name__ == "__main__":

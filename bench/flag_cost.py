@@ -4,8 +4,11 @@ each, and whether the two give the same bits.
 
     .venv/bin/python bench/flag_cost.py smallpaint.json conductor,rough_glass,checkerboard,images
     .venv/bin/python bench/flag_cost.py ../shared/scenes/cornell_quad.json spheres,mirror,glass
+    .venv/bin/python bench/flag_cost.py smallpaint.json universal    # against the universal kernel
 
-SCENE: a built-in name or a path. FLAGS: tracer.compile.Features field names. The variants
+SCENE: a built-in name or a path. FLAGS: tracer.compile.Features field names of material
+flags (the others are read at run time only by the universal kernel), or `universal`: the
+universal kernel (tracer.specialise.UNIVERSAL) against the scene's own. The variants
 compile on first use (tens of seconds each); the figures are of the second and later renders.
 Every variant here has tracer.specialise.ALWAYS_COMPILED on, so FLAGS among those change
 nothing; the figures behind ALWAYS_COMPILED were measured at 0a439f3, before it, with this
@@ -25,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tracer import compile_scene, parse_scene, scene_path  # noqa: E402
-from tracer.specialise import kernel_features  # noqa: E402
+from tracer.specialise import UNIVERSAL, kernel_features  # noqa: E402
 from tracer.tiles import render_tile  # noqa: E402
 
 
@@ -46,20 +49,24 @@ def main() -> None:
     args = ap.parse_args()
     width, height = map(int, args.size.split("x"))
     own = _scene(args.scene, width, height, args.spp)
-    more = dataclasses.replace(own, features=dataclasses.replace(
-        own.features, **{f: True for f in args.flags.split(",")}))
+    if args.flags == UNIVERSAL:
+        more, variant = own, UNIVERSAL
+    else:
+        more, variant = dataclasses.replace(own, features=dataclasses.replace(
+            own.features, **{f: True for f in args.flags.split(",")})), None
     print(f"{args.scene}: own variant {kernel_features(own.features).tag()}, "
-          f"with the flags {kernel_features(more.features).tag()}")
+          f"with the flags {variant or kernel_features(more.features).tag()}")
+    runs = (("own", own, own.features), ("flags on", more, variant or more.features))
     images = {}
-    for label, scene in (("own", own), ("flags on", more)):  # compile (or load) both first
-        images[label] = render_tile(scene, 0, 0, width, height, 0, args.spp).state
+    for label, scene, v in runs:  # compile (or load) both first
+        images[label] = render_tile(scene, 0, 0, width, height, 0, args.spp, variant=v).state
     same = all(np.array_equal(getattr(images["own"], k), getattr(images["flags on"], k))
                for k in ("sum_a", "sum_b", "sum_sq", "count"))
     print(f"same bits: {same}")
     for rep in range(args.repeat):
-        for label, scene in (("own", own), ("flags on", more)):
+        for label, scene, v in runs:
             t0 = time.perf_counter()
-            render_tile(scene, 0, 0, width, height, 0, args.spp)
+            render_tile(scene, 0, 0, width, height, 0, args.spp, variant=v)
             rate = width * height * args.spp / (time.perf_counter() - t0)
             print(f"  run {rep}: {label:8s} {rate / 1e3:7.0f} ksamples/s")
 

@@ -1,4 +1,5 @@
-"""The `paintfarm` command: render | bench | serve | submit | batch | compare | token | convergence."""
+"""The `paintfarm` command: render | bench | warm | serve | submit | batch | compare | token |
+convergence."""
 from __future__ import annotations
 
 import argparse
@@ -53,7 +54,9 @@ def cmd_render(args) -> None:
     from tqdm import tqdm
 
     from tracer import compile_scene, pass_schedule, tile_grid, warm_up, write_image
+    from tracer.specialise import UNIVERSAL, rendering_variant
     from workers import LocalPool, lifeline
+    from workers.compiler import KernelCompiler
     from workers.farm import render_progressive, warm_pool
     args.tile_size = _tile_size(args)
     lifeline.fork_server_from_here()  # before compile_scene loads Embree (workers.lifeline)
@@ -80,9 +83,18 @@ def cmd_render(args) -> None:
         curve.append((seconds, film.spp_done, *film.estimated_errors(independent)))
         return False
 
+    compiler = None
     try:
         t0 = time.perf_counter()
-        warm_up(compiled)  # compile once here; the workers then load it from the disk cache
+        if rendering_variant(compiled.features) == UNIVERSAL:
+            # The scene's own kernel is not compiled yet, the universal one is: render on it
+            # (the same bits) while a compile process makes the scene's own, which the workers
+            # take up once it is on disk.
+            compiler = KernelCompiler(processes=1)
+            compiler.ensure(compiled)
+            warm_up(compiled, UNIVERSAL)
+        else:
+            warm_up(compiled)  # compile once here; the workers then load it from the disk cache
         warm_pool(pool, compiled)
         compile_s = time.perf_counter() - t0
         tiles = tile_grid(compiled.width, compiled.height, args.tile_size)
@@ -95,12 +107,17 @@ def cmd_render(args) -> None:
         seconds = time.perf_counter() - t0
     finally:
         pool.shutdown()
+        if compiler is not None:
+            compiler.shutdown()  # an unfinished compile leaves nothing behind
     write_image(args.output, film.image(), args.exposure)
     samples = film.samples
     print(f"wrote {args.output}: {compiled.width}x{compiled.height}, {compiled.spp} spp, "
           f"{pool.size} workers")
     print(f"time {seconds:.2f} s (+{compile_s:.2f} s kernel load), {samples / seconds:,.0f} samples/s, "
           f"{film.rays / seconds:,.0f} rays/s, invalid samples {film.invalid}")
+    if compiler is not None:
+        print("rendered on the universal kernel while the scene's own compiled (the same bits; "
+              "`paintfarm warm` says more)")
     print("convergence (estimated from the film's own variance):")
     print(f"  {'elapsed_s':>9}  {'spp':>6}  {'relmse':>10}  {'rmse':>10}")
     for el, spp, rel, rmse in curve:
@@ -111,6 +128,31 @@ def cmd_render(args) -> None:
     for x, y, s in film.invalid_samples:
         print(f"  invalid sample at pixel ({x}, {y}), sample {s}: replay with "
               f"paintfarm render ... --pixel {x},{y} --sample {s}")
+
+
+def cmd_warm(args) -> None:
+    """Compile the universal kernel and the built-in scenes' own kernels into the disk cache, in
+    processes of their own, all at once. Afterwards every scene's first image comes in seconds:
+    one whose own kernel is not compiled renders on the universal one meanwhile."""
+    from tracer import DEFAULT_SCENE, builtin_scenes, compile_scene, load_scene
+    from tracer.specialise import UNIVERSAL
+    from workers.compiler import KernelCompiler
+    names = sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE)
+    room = compile_scene(load_scene(DEFAULT_SCENE))
+    # The universal kernel first: it is the longest compile and serves every scene.
+    asked = [("the universal kernel", room, UNIVERSAL)]
+    if not args.universal_only:
+        asked += [(name, compile_scene(load_scene(name)), None) for name in names]
+    compiler = KernelCompiler(processes=args.processes)
+    t0 = time.perf_counter()
+    try:
+        futures = [(label, compiler.ensure(scene, variant)) for label, scene, variant in asked]
+        for label, future in futures:
+            seconds = future.result()
+            state = f"compiled in {seconds:.1f} s" if seconds else "in the disk cache already"
+            print(f"{label}: {state} ({time.perf_counter() - t0:.1f} s)", flush=True)
+    finally:
+        compiler.shutdown()
 
 
 def cmd_bench(args) -> None:
@@ -297,6 +339,13 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(b)
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_bench)
+
+    w = sub.add_parser("warm", help="compile the kernels ahead of the first render: the universal "
+                       "one (any scene's first image in seconds) and the built-in scenes'")
+    w.add_argument("--universal-only", action="store_true", help="only the universal kernel")
+    w.add_argument("--processes", type=int, default=None,
+                   help="compile processes at once (default: one per core, and one more)")
+    w.set_defaults(func=cmd_warm)
 
     cv = sub.add_parser("convergence", help="error against run time, per configuration")
     cv.add_argument("scene", nargs="?", default=None)

@@ -25,9 +25,10 @@ def furnace(albedo, emission=1.0, **render):
     return scene([{"type": "sphere", "center": [0, 0, 0], "radius": 10.0, "material": mat}], **render)
 
 
-def render(sc, spp=None, tile_size=None, passes=None, backend=None) -> Film:
+def render(sc, spp=None, tile_size=None, passes=None, backend=None, variant=None) -> Film:
     """Render in this process: every tile, passes of the given sizes (default one pass);
-    backend: what triangles trace through (compile_scene's; None: Embree where it loads)."""
+    backend: what triangles trace through (compile_scene's; None: Embree where it loads);
+    variant: the kernel variant (render_tile's; "own": the scene's own, compiled if need be)."""
     compiled = compile_scene(sc, backend=backend)
     spp = compiled.spp if spp is None else spp
     passes = passes or [spp]
@@ -37,7 +38,8 @@ def render(sc, spp=None, tile_size=None, passes=None, backend=None) -> Film:
     for n in passes:
         for rect in tiles:
             prev = film.tile_state(rect) if start else None
-            film.store(render_tile(compiled, rect.x0, rect.y0, rect.w, rect.h, start, n, prev))
+            film.store(render_tile(compiled, rect.x0, rect.y0, rect.w, rect.h, start, n, prev,
+                                   variant=compiled.features if variant == "own" else variant))
         start += n
     return film
 

@@ -342,6 +342,11 @@ def compile_scene(scene: Scene, backend: str | None = None,
     ip[codes.I_MAX_DEPTH] = r.max_depth
     ip[codes.I_SEED_KEY] = np.uint64(seed_key(r.seed)).view(np.int64)
     ip[codes.I_LENS_DIM] = C.DIM_FIRST_BOUNCE + r.max_depth * C.DIMS_PER_BOUNCE
+    ip[codes.I_USES] = ((codes.USES_NEE if features.nee else 0)
+                        | (codes.USES_THIN_LENS if features.thin_lens else 0)
+                        | (codes.USES_ENVIRONMENT if features.environment else 0)
+                        | (codes.USES_LIGHT_POWER if features.triangle_lights or features.environment
+                           else 0))
 
     # Albedos a path can meet again and again: every diffuse surface; mirrors only where two or
     # more objects are mirrors (a convex shape never reflects a ray back onto itself; a mesh's

@@ -156,6 +156,10 @@ BVH_STACK = 128
 #: with u = 2^-53, which bounds the rounding error of the slab computation (pbrt-v4, 6.8.2), so
 #: a ray that meets a primitive is never culled by its box.
 BVH_SLAB_GROWTH = 1.0 + 2.0 * (3 * 2.0 ** -53) / (1.0 - 3 * 2.0 ** -53)
+#: And its near distance shrunk by as much: a primitive's computed hit may round below its box's
+#: computed entry (triangles meeting at a vertex the box's corner is made of hit an ulp short of
+#: it), and the box of the one with the lower id would be culled by the equal hit of another.
+BVH_SLAB_SHRINK = 1.0 - 2.0 * (3 * 2.0 ** -53) / (1.0 - 3 * 2.0 ** -53)
 
 # --- Display --------------------------------------------------------------------------------------
 #: Default tile edge in pixels.

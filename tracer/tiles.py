@@ -17,7 +17,7 @@ import numpy as np
 from . import constants as C
 from .compile import CompiledScene
 from .embree import attach
-from .specialise import first_run, mark_ready, tile_kernel
+from .specialise import first_run, kernel_features, mark_ready, rendering_variant, tile_kernel
 
 
 @dataclass(frozen=True)
@@ -94,17 +94,19 @@ class TileResult:
     ray_cost: np.ndarray | None = None
 
 
-#: Feature sets whose kernel this process has called once (render_tile's warm call).
+#: Variants this process has called once (render_tile's warm call).
 _kernel_ran: set = set()
 
 
 def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_start: int,
                 sample_count: int, start: TileState | None = None,
-                blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None) -> TileResult:
+                blocks: tuple[tuple[int, int, int, int, int, int], ...] | None = None,
+                variant=None) -> TileResult:
     """Render samples [sample_start, sample_start + sample_count) of the rectangle, continuing
     start (the rectangle's sums after samples [0, sample_start)); start None means no samples.
     blocks: instead, (x0, y0, w, h, start, count) of blocks that tile the rectangle (image
-    coordinates), each with its own sample range."""
+    coordinates), each with its own sample range. variant: the kernel variant to render with
+    (tracer.specialise; default rendering_variant's choice: every variant gives the same bits)."""
     if not (0 <= x0 and 0 <= y0 and w >= 1 and h >= 1 and x0 + w <= scene.width
             and y0 + h <= scene.height):
         raise ValueError(f"tile ({x0}, {y0}, {w}x{h}) does not lie inside the "
@@ -124,20 +126,21 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
     state = start.copy()
     taken = np.empty((h, w), dtype=np.int64)
     ray_cost = np.zeros((h, w))
-    kernel = tile_kernel(scene.features)
+    variant = rendering_variant(scene.features) if variant is None else kernel_features(variant)
+    kernel = tile_kernel(variant)
     geometry = attach(scene)  # this process's Embree scene, built once per scene key
     rays = invalid = 0
     kept: list[tuple[int, int, int]] = []
-    if scene.features not in _kernel_ran:
+    if variant not in _kernel_ran:
         # A process's first call of a kernel loads it from the disk cache (or compiles it):
         # run that call on one scratch sample, outside the task's timings, so the task's
         # cpu_seconds is the render's alone (a budget of core-seconds counts it).
         scratch = TileState.empty(1, 1)
-        with first_run(scene.features):
+        with first_run(variant):
             kernel(scene.fparams, scene.iparams, geometry, scene.materials, x0, y0, 1, 1, 0, 1,
                    scratch.sum_a, scratch.sum_b, scratch.sum_sq, scratch.count,
                    np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64))
-        _kernel_ran.add(scene.features)
+        _kernel_ran.add(variant)
     t0, cpu0 = time.perf_counter(), time.thread_time()
     for r, s, n in parts:
         ys, xs = slice(r.y0 - y0, r.y0 - y0 + r.h), slice(r.x0 - x0, r.x0 - x0 + r.w)
@@ -145,7 +148,7 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         sub = state if r == rect else TileState(*(np.ascontiguousarray(a[ys, xs]) for a in (
             state.sum_a, state.sum_b, state.sum_sq, state.count)))
         records = np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64)
-        with first_run(scene.features):
+        with first_run(variant):
             part_rays, part_invalid = kernel(scene.fparams, scene.iparams, geometry,
                                              scene.materials, r.x0, r.y0, r.w, r.h, s, n,
                                              sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
@@ -164,11 +167,13 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
                       cpu_seconds, taken, ray_cost)
 
 
-def warm_up(scene: CompiledScene) -> float:
-    """Load (or compile) the scene's kernel and run it on one sample; returns seconds taken.
-    Afterwards the kernel is in the disk cache: specialise.kernel_ready says so to every
-    process (workers.compiler skips its compile processes then)."""
+def warm_up(scene: CompiledScene, variant=None) -> float:
+    """Load (or compile) the scene's own kernel variant (or variant: UNIVERSAL, which any scene
+    runs) and run it on one sample; returns seconds taken. Afterwards the variant is in the disk
+    cache: specialise.kernel_ready says so to every process (workers.compiler skips its compile
+    processes then)."""
+    variant = scene.features if variant is None else variant
     t0 = time.perf_counter()
-    render_tile(scene, 0, 0, 1, 1, 0, 1)
-    mark_ready(scene.features)
+    render_tile(scene, 0, 0, 1, 1, 0, 1, variant=variant)
+    mark_ready(variant)
     return time.perf_counter() - t0

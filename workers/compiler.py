@@ -14,6 +14,10 @@ while they compile; they die with the process that owns the pool (workers.lifeli
 shutdown() kills them at once, mid-compile too (an abandoned compile leaves nothing in the disk
 cache, which writes atomically: the next start compiles it again); they stay up between compiles, so the helpers every variant shares
 (kernels.jit.shared_kernel) are loaded once per process.
+
+Where the universal kernel is compiled (tracer.specialise.UNIVERSAL: `paintfarm warm`, the
+service's prewarm), a job does not wait for its own compile at all (renderable): the universal
+kernel renders it, the same bits, until its own is on disk.
 """
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from . import lifeline
 from tracer import CompiledScene, Features, warm_up
-from tracer.specialise import kernel_features, kernel_ready
+from tracer.specialise import UNIVERSAL, kernel_features, kernel_ready
 
 
 def _lower_priority(nice: int) -> None:
@@ -35,9 +39,9 @@ def _lower_priority(nice: int) -> None:
             pass
 
 
-def _compile(scene: CompiledScene) -> float:
-    """In a compile process: the scene's kernel into the disk cache; seconds taken."""
-    return warm_up(scene)
+def _compile(scene: CompiledScene, variant=None) -> float:
+    """In a compile process: the scene's kernel (or variant) into the disk cache; seconds taken."""
+    return warm_up(scene, variant)
 
 
 def default_processes() -> int:
@@ -58,10 +62,12 @@ class KernelCompiler:
         self._compiles: dict[Features, Future] = {}
         self.compiles_started = 0
 
-    def ensure(self, scene: CompiledScene) -> Future:
-        """A future done once the scene's kernel is in the disk cache (its result: seconds the
-        compile took, 0.0 when nothing was compiled). Failed compiles are tried again."""
-        features = kernel_features(scene.features)  # scenes that share a variant share its compile
+    def ensure(self, scene: CompiledScene, variant=None) -> Future:
+        """A future done once the scene's kernel (or variant: tracer.specialise.UNIVERSAL) is in
+        the disk cache (its result: seconds the compile took, 0.0 when nothing was compiled).
+        Failed compiles are tried again."""
+        # Scenes that share a variant share its compile.
+        features = kernel_features(scene.features if variant is None else variant)
         with self._lock:
             known = self._compiles.get(features)
             if known is not None and not (known.done() and known.exception() is not None):
@@ -70,26 +76,37 @@ class KernelCompiler:
                 future: Future = Future()
                 future.set_result(0.0)
             else:
-                future = self._submit(scene)
+                future = self._submit(scene, variant)
             self._compiles[features] = future
             return future
+
+    def renderable(self, scene: CompiledScene) -> float:
+        """Start the scene's own compile (or find it on disk) and return once some variant can
+        render the scene: at once where the universal one is compiled, which renders it until
+        its own is (tracer.specialise.rendering_variant: the same bits); else when its own is.
+        Seconds waited for a compile."""
+        own = self.ensure(scene)
+        if not own.done() and kernel_ready(UNIVERSAL):
+            return 0.0
+        return own.result()
 
     def busy(self) -> bool:
         """Is any compile running or waiting?"""
         with self._lock:
             return any(not f.done() for f in self._compiles.values())
 
-    def compile(self, scene: CompiledScene) -> float:
-        """Wait until the scene's kernel is in the disk cache; seconds the compile took."""
-        return self.ensure(scene).result()
+    def compile(self, scene: CompiledScene, variant=None) -> float:
+        """Wait until the scene's kernel (or variant) is in the disk cache; seconds the compile
+        took."""
+        return self.ensure(scene, variant).result()
 
-    def _submit(self, scene: CompiledScene) -> Future:
+    def _submit(self, scene: CompiledScene, variant=None) -> Future:
         for attempt in range(2):
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(self._processes, mp_context=lifeline.context(),
                                                  initializer=_lower_priority, initargs=(self._nice,))
             try:
-                future = self._pool.submit(_compile, scene)
+                future = self._pool.submit(_compile, scene, variant)
                 self.compiles_started += 1
                 return future
             except BrokenProcessPool:  # a compile process died: start a fresh pool once

@@ -26,6 +26,7 @@ import numpy as np
 from tracer import (DEFAULT_SCENE, Film, Scene, builtin_scenes, compile_scene, encode_image, load_scene,
                     parse_scene, pass_schedule)
 from workers.compiler import KernelCompiler
+from tracer.specialise import UNIVERSAL
 
 from service.config import Settings
 from service.jobs.changes import ChangeFeed
@@ -185,16 +186,20 @@ class JobManager:
             threading.Thread(target=self._prewarm, name="kernel-prewarm", daemon=True).start()
 
     def _prewarm(self) -> None:
-        # The room first: most course scenes share its features. One scene at a time, and only
-        # while no job's compile is waiting, so the prewarm holds at most one compile process
-        # and takes no core from a batch's new feature sets.
-        for i, name in enumerate(sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE)):
+        # The room first: most course scenes share its features. Then the universal kernel
+        # (tracer.specialise.UNIVERSAL), which renders any scene at once while its own kernel
+        # compiles, then the other built-in scenes. One compile at a time, and only while no
+        # job's compile is waiting, so the prewarm holds at most one compile process and takes
+        # no core from a batch's new feature sets.
+        names = sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE)
+        order = [(names[0], None), (names[0], UNIVERSAL)] + [(n, None) for n in names[1:]]
+        for i, (name, variant) in enumerate(order):
             while i and self.compiler.busy() and not self._stopping.is_set():
                 time.sleep(0.5)
             if self._stopping.is_set():
                 return
             try:
-                self.compiler.compile(compile_scene(load_scene(name)))
+                self.compiler.compile(compile_scene(load_scene(name)), variant)
             except Exception:  # a cache that cannot be written only costs speed later
                 pass
 

@@ -1,7 +1,8 @@
 """Rendering one job to its end, and the rules that stop it.
 
 JobRunner.run is the body of a job's thread (the manager starts it): compile the scene's kernel
-in a compile process, then render passes on the shared pool (pipelined: workers.passes), land
+in a compile process (rendering on the universal kernel meanwhile, where it is compiled), then
+render passes on the shared pool (pipelined: workers.passes), land
 each whole pass in the film, persist film and record, and stop by the first rule that holds:
 spp reached, target error met, time limit spent, core-second budget spent. Before the first
 pass, the scene is probed once (workers.split) to cut heavy scenes' passes into tasks of about a
@@ -45,8 +46,9 @@ class JobRunner:
             self.manager.add_warnings(job, compiled.warnings, announce=False)
             self.manager.scene_warnings.remember(rec.scene, compiled.warnings)
             # Compiled once in a compile process (at once with other jobs' new feature sets);
-            # the workers load it from the disk cache.
-            self.manager.compiler.compile(compiled)
+            # the workers load it from the disk cache. Until then the universal kernel renders
+            # the job, where it is compiled: the same bits (workers.compiler.renderable).
+            self.manager.compiler.renderable(compiled)
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()

@@ -5,8 +5,10 @@ test_kernel_variants.py.
   .venv/bin/python tests/data/make_kernel_variants_base.py /path/to/checkout tests/data/kernel_variants_base.npz [--only NAME,...]
 
 It was rendered by the commit before the kernels' compile split (f38ae00, every helper inlined
-at Numba IR level), so the test shows that compiling helpers once and sharing them between
-variants changes no bit. Rerun it only when the images change on purpose. With --only NAME[,NAME] it renders those cases
+at Numba IR level), so the test showed that compiling helpers once and sharing them between
+variants changes no bit; and again when the kernels' fused multiply-adds became explicit
+(kernels.vec.fma), which changed last bits on purpose. Rerun it only when the images change on
+purpose, with an empty kernel cache (PAINTFARM_CACHE_DIR), so each scene's own variant renders. With --only NAME[,NAME] it renders those cases
 and keeps the file's other images (cases added later were rendered at f38ae00 the same way).
 """
 import json

@@ -19,6 +19,8 @@ out = {}
 for name in ["smallpaint.json", "smallpaint_lecture.json"]:
     for integrator in ["nee", "path"]:
         d = load_scene(name).model_dump(mode="json")
+        if load_scene(name).render.sampler.value == "sobol":
+            d["render"]["sampler"] = "halton"  # as the test renders it (it says why)
         d["render"].update(width=48, height=48, spp=8, integrator=integrator)
         out[f"{name}:{integrator}"] = render(parse_scene(d)).image()
 np.savez(sys.argv[2], **out)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 
 from tests.service.conftest import ROOT, room
-from tracer import read_image
+from tracer import compile_scene, read_image
 
 
 def paintfarm(*args, check=True):
@@ -23,6 +23,27 @@ def test_render_writes_images_and_reports(tmp_path):
     paintfarm("render", "smallpaint_lecture.json", "--size", "8x8", "--spp", "2", "--quiet",
               "-o", str(tmp_path / "b.png"))
     assert (tmp_path / "b.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_after_warm_a_new_kind_of_scene_renders_at_once_on_the_universal_kernel(tmp_path):
+    """`paintfarm warm` (the README's set-up step) leaves the universal kernel on disk; a scene
+    whose own kernel no process has compiled then renders on it, the bits of its own."""
+    from tests.helpers import render
+    from tracer import parse_scene
+    from tracer.specialise import UNIVERSAL, kernel_ready
+    out = paintfarm("warm", "--universal-only").stdout
+    assert out.startswith("the universal kernel: ")
+    d = room()
+    d["render"].update(width=16, height=12, spp=2, integrator="path")  # no NEE
+    d["camera"].update(aperture_radius=0.05, focus_distance=3.0)  # a lens: no test's other scene
+    path = tmp_path / "lens.json"
+    path.write_text(json.dumps(d))
+    assert not kernel_ready(compile_scene(parse_scene(d)).features)
+    out = paintfarm("render", str(path), "--workers", "2", "--quiet", "--tile-size", "8",
+                    "-o", str(tmp_path / "lens.exr")).stdout
+    assert "rendered on the universal kernel" in out
+    expected = render(parse_scene(d), tile_size=8, variant=UNIVERSAL).image().astype(np.float32)
+    assert np.array_equal(read_image(tmp_path / "lens.exr"), expected)
 
 
 def test_render_replays_one_sample():

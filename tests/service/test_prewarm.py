@@ -1,4 +1,5 @@
-"""The service's prewarm: every built-in scene's kernel, the room's first, one compile at a time
+"""The service's prewarm: every built-in scene's kernel, the room's first, and the universal
+kernel, one compile at a time
 while no job's compile waits, and it stops when the service does. (The test servers run without
 it: tests/service/conftest.py.)"""
 import threading
@@ -18,8 +19,8 @@ class RecordingCompiler:
         self._busy_until = None
         self._busy_for = busy_for
 
-    def compile(self, scene) -> float:
-        self.asked.append(scene.features)
+    def compile(self, scene, variant=None) -> float:
+        self.asked.append(scene.features if variant is None else variant)
         if self._busy_until is None:
             self._busy_until = time.monotonic() + self._busy_for
         return 0.0
@@ -40,8 +41,10 @@ def _manager(tmp_path):
 
 
 def test_prewarm_compiles_every_builtin_scene_the_room_first_and_waits_for_jobs_compiles(tmp_path):
+    """The room's kernel, then the universal one, then the other built-in scenes'."""
     from service.jobs.manager import load_scene
     from tracer import compile_scene
+    from tracer.specialise import UNIVERSAL
     jobs, store = _manager(tmp_path)
     fake = RecordingCompiler(busy_for=1.2)  # > the prewarm's 0.5 s poll: it waits at least twice
     jobs.compiler = fake
@@ -52,7 +55,8 @@ def test_prewarm_compiles_every_builtin_scene_the_room_first_and_waits_for_jobs_
         store.close()
     names = sorted(builtin_scenes(), key=lambda n: n != DEFAULT_SCENE)
     assert names[0] == DEFAULT_SCENE and len(names) >= 6
-    assert fake.asked == [compile_scene(load_scene(n)).features for n in names]
+    own = [compile_scene(load_scene(n)).features for n in names]
+    assert fake.asked == own[:1] + [UNIVERSAL] + own[1:]
     assert fake.busy_seen >= 2
 
 

@@ -1,6 +1,9 @@
-"""The kernels' compile split changes no bit: every feature renders what the kernels with every
-helper inlined at Numba IR level rendered (tests/data/kernel_variants_base.npz, written by
-tests/data/make_kernel_variants_base.py from the commit before the split). Triangles trace
+"""Each scene's own kernel variant renders the stored images of every feature set
+(tests/data/kernel_variants_base.npz, written by tests/data/make_kernel_variants_base.py), so a
+change that moves a bit shows. They were first rendered by the commit before the kernels'
+compile split (every helper inlined at Numba IR level), which the split matched bit for bit, and
+rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma), which
+moved the last bits of every image on purpose. Triangles trace
 through the float64 BVH here (backend="bvh"), the backend those images were made with; Embree's
 renders of the same cases are compared to them too. The cases are chosen among feature sets
 other tests compile anyway (the rooms, cornell_quad): each distinct one is a compile, the
@@ -48,7 +51,7 @@ def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
     for name, d in cases.items():
         if name in EMBREE_ONLY and embree_available():
             continue
-        image = render(parse_scene(d), backend="bvh").image()
+        image = render(parse_scene(d), backend="bvh", variant="own").image()
         assert np.isfinite(image).all() and image.max() > 0.0, name
         assert np.array_equal(image, base[name]), name
 
@@ -66,6 +69,6 @@ def test_triangles_through_embree_render_the_same_bits():
         if not compiled.features.triangles:
             continue
         assert compiled.features.embree, name
-        assert np.array_equal(render(parse_scene(d)).image(), base[name]), name
+        assert np.array_equal(render(parse_scene(d), variant="own").image(), base[name]), name
         checked += 1
     assert checked >= 3

@@ -117,7 +117,9 @@ def test_scenes_without_triangles_render_bit_identical_to_before():
     with the same settings, and the triangle work matched it bit for bit. The Sobol' work then
     moved next-event estimation's light sample onto one dimension pair, which changes Halton's
     NEE images by design: the file was rendered again right after that merge (halton, whose
-    default it was at 6bd3630), so it keeps guarding sphere scenes against unintended change."""
+    default it was at 6bd3630), so it keeps guarding sphere scenes against unintended change.
+    It was rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma),
+    which moved last bits on purpose."""
     base = np.load(DATA / "no_triangles_base.npz")
     for key in base.files:
         name, integrator = key.split(":")
@@ -127,4 +129,4 @@ def test_scenes_without_triangles_render_bit_identical_to_before():
         d["render"].update(width=48, height=48, spp=8, integrator=integrator)
         compiled = compile_scene(parse_scene(d))
         assert not compiled.features.triangles and not compiled.features.bvh
-        assert np.array_equal(render(parse_scene(d)).image(), base[key]), key
+        assert np.array_equal(render(parse_scene(d), variant="own").image(), base[key]), key

@@ -21,8 +21,8 @@ LEAF = -1
 @kernel
 def box_hit(bounds, node, o, inv, t_max):
     """Does the ray meet the node's box before t_max? Conservative: the far distances are
-    enlarged by the bound on their rounding error, and a NaN (a ray in a slab's plane with a
-    zero direction component) leaves the interval unchanged."""
+    enlarged and the near ones shrunk by the bound on their rounding error, and a NaN (a ray in
+    a slab's plane with a zero direction component) leaves the interval unchanged."""
     t0 = 0.0
     t1 = t_max
     for a in range(3):
@@ -31,6 +31,7 @@ def box_hit(bounds, node, o, inv, t_max):
         if tn > tf:
             tn, tf = tf, tn
         tf = tf * C.BVH_SLAB_GROWTH
+        tn = tn * C.BVH_SLAB_SHRINK  # only a positive tn is kept below, and this lowers it
         t0 = tn if tn > t0 else t0
         t1 = tf if tf < t1 else t1
     return t0 <= t1

@@ -54,7 +54,14 @@ I_RR_START = 5
 I_MAX_DEPTH = 6
 I_SEED_KEY = 7       # the scene seed, hashed (int64 bit pattern)
 I_LENS_DIM = 8       # the first sample dimension of the thin lens's aperture pair
-N_INT_PARAMS = 9
+I_USES = 9           # USES_* bits: the features the universal kernel reads at run time
+N_INT_PARAMS = 10
+
+# Bits of iparams[I_USES] (integrator.scene_uses): what a scene's own variant has as constants
+USES_NEE = 1          # Features.nee
+USES_THIN_LENS = 2    # Features.thin_lens
+USES_ENVIRONMENT = 4  # Features.environment
+USES_LIGHT_POWER = 8  # lights chosen by power: Features.triangle_lights or .environment
 
 #: Where the traversal stack sits in the kernels' geometry tuple (kernels.bvh.with_stack inserts
 #: it): after the BVH's arrays (12-14) and Embree's frame and handles (15, 16); the environment's

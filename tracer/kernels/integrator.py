@@ -3,7 +3,8 @@
 This module is also the template of every specialised kernel. ``tracer.specialise`` writes a
 copy with the feature block below set to the scene's features; Numba treats module globals as
 compile-time constants, so a branch on an absent feature is deleted before code generation and
-costs nothing. As written here (all True) it is the general kernel.
+costs nothing. As written here (every flag on, RUNTIME_FEATURES) it is the universal kernel:
+it renders any scene, the bits of the scene's own variant (scene_uses says how).
 
 Scene data arrive as two tuples of arrays (see ``tracer.compile.CompiledScene``):
   geometry = (spheres[ns, 4] = centre, radius; sphere_material[ns]; sphere_light[ns] = index into
@@ -64,10 +65,37 @@ HAS_CONDUCTOR = True
 HAS_ROUGH_GLASS = True
 HAS_CHECKERBOARD = True
 HAS_IMAGES = True
+#: The universal variant: every flag above on, the scene's own read at run time (scene_uses).
+RUNTIME_FEATURES = True
 # --- end features ---
 HAS_TEXTURES = HAS_CHECKERBOARD or HAS_IMAGES
 
 INF = math.inf
+
+
+@kernel
+def scene_uses(iparams):
+    """(next-event estimation, the thin lens, the environment, lights chosen by power) for this
+    scene. A variant of the scene's own has them as constants (the feature block; this returns
+    True for each, and every use is `HAS_X and use_x`, so LLVM folds it away). The universal
+    variant (RUNTIME_FEATURES) has every flag on and reads the scene's own from the USES_* bits
+    of iparams, so it computes for each scene exactly what the scene's variant computes."""
+    if RUNTIME_FEATURES:
+        bits = iparams[codes.I_USES]
+        return ((bits & codes.USES_NEE) != 0, (bits & codes.USES_THIN_LENS) != 0,
+                (bits & codes.USES_ENVIRONMENT) != 0, (bits & codes.USES_LIGHT_POWER) != 0)
+    return True, True, True, True
+
+
+@kernel
+def traced_by(geometry):
+    """(the BVH, Embree): whether the scene's spheres and triangles go through the BVH and its
+    triangles through Embree. The universal variant reads it off the arrays, which are empty
+    for a scene without them (tracer.compile); a scene's own variant knows (scene_uses says
+    why it returns True)."""
+    if RUNTIME_FEATURES:
+        return geometry[13].shape[0] > 0, geometry[16].shape[0] > 0
+    return True, True
 #: Columns of a path log row: depth, object id, t, hit point (3), material kind, throughput
 #: before scattering (3), radiance so far (3).
 LOG_FIELDS = 13
@@ -86,9 +114,10 @@ def closest_hit(geometry, o, d, leaving, inward):
     spheres, planes, tris = geometry[0], geometry[3], geometry[6]
     ns = spheres.shape[0]
     nt = tris.shape[0]
+    use_bvh, use_embree = traced_by(geometry)
     t_best = INF
     hit = -1
-    if HAS_BVH:
+    if HAS_BVH and use_bvh:
         t_best, hit = bvh_closest(geometry, o, d, leaving, inward, ray_frame(d))
     else:
         if HAS_SPHERES:
@@ -97,7 +126,7 @@ def closest_hit(geometry, o, d, leaving, inward):
                 if t > 0.0 and t < t_best:
                     t_best = t
                     hit = i
-        if HAS_TRIANGLES and not HAS_EMBREE:
+        if HAS_TRIANGLES and not (HAS_EMBREE and use_embree):
             frame = ray_frame(d)
             for k in range(nt):
                 if ns + k == leaving:
@@ -114,7 +143,7 @@ def closest_hit(geometry, o, d, leaving, inward):
             if t < t_best:
                 t_best = t
                 hit = ns + nt + j
-    if HAS_EMBREE:
+    if HAS_EMBREE and use_embree:
         t, k = embree_closest(geometry, o, d, leaving, t_best)
         if t < t_best or (t == t_best and k < hit):
             t_best = t
@@ -131,18 +160,28 @@ def light_visible(geometry, o, d, leaving, inward, target):
     keeps the lower id on a tie), and it skips the same surfaces as closest_hit. (In the room
     most shadow rays reach the light, so the early stop gains little there; it pays where
     occluders are many.) A target of -1 is the environment: visible when nothing is hit."""
+    use_bvh, use_embree = traced_by(geometry)
+    decided = False
+    visible = False
     if HAS_ENVIRONMENT and target < 0:
-        return closest_hit(geometry, o, d, leaving, inward)[1] < 0
-    if HAS_EMBREE:
-        # Where the any-hit test cannot decide, closest_hit does, from this one call site: an
-        # inlined helper is compiled once per call site, and closest_hit with Embree is large.
+        pass  # closest_hit decides: the environment is visible where it finds nothing (-1)
+    elif HAS_EMBREE and use_embree:
         decided, visible = embree_visible(geometry, o, d, leaving, inward, target)
-        if decided:
-            return visible
-        return closest_hit(geometry, o, d, leaving, inward)[1] == target
-    if HAS_BVH:
-        # The BVH's traversal order decides which hits it meets first; keep its closest hit.
-        return closest_hit(geometry, o, d, leaving, inward)[1] == target
+    elif HAS_BVH and use_bvh:
+        pass  # the BVH's traversal order decides which hits it meets first: keep its closest hit
+    else:
+        decided, visible = True, linear_visible(geometry, o, d, leaving, inward, target)
+    # Where the any-hit test cannot decide, closest_hit does, from this one call site: an
+    # inlined helper is compiled once per call site, and closest_hit is large (the universal
+    # kernel, with closest_hit at seven sites, compiled in 502 s).
+    if (HAS_ENVIRONMENT or HAS_EMBREE or HAS_BVH) and not decided:
+        visible = closest_hit(geometry, o, d, leaving, inward)[1] == target
+    return visible
+
+
+@kernel
+def linear_visible(geometry, o, d, leaving, inward, target):
+    """light_visible over every object in turn (no BVH, no Embree)."""
     spheres, planes, tris = geometry[0], geometry[3], geometry[6]
     ns = spheres.shape[0]
     nt = tris.shape[0]
@@ -194,9 +233,10 @@ def embree_visible(geometry, o, d, leaving, inward, target):
     spheres, planes = geometry[0], geometry[3]
     ns = spheres.shape[0]
     nt = geometry[6].shape[0]
+    use_bvh, _ = traced_by(geometry)
     t_best = INF
     hit = -1
-    if HAS_BVH:
+    if HAS_BVH and use_bvh:
         t_best, hit = bvh_closest(geometry, o, d, leaving, inward, ray_frame(d))
     elif HAS_SPHERES:
         for i in range(ns):
@@ -236,32 +276,33 @@ def spawn(p, n, t, towards):
 
 
 @kernel
-def light_pdf(geometry, p, light_index, dist, cos_light):
-    """Solid-angle density with which next-event estimation picks the direction from p to the
-    light (which it meets at distance dist, at |cos| cos_light to its normal, for a triangle);
-    0 if p is inside a spherical light."""
+def light_pdf(geometry, p, light_index, dist, d, n, by_power):
+    """Solid-angle density with which next-event estimation picks the direction d from p to the
+    light (which it meets at distance dist, where its normal is n, for a triangle); 0 if p is
+    inside a spherical light. by_power: lights are chosen by power (scene_uses), else uniformly."""
     spheres, lights = geometry[0], geometry[5]
     s = lights[light_index]
     if HAS_TRIANGLE_LIGHTS:
         if s >= spheres.shape[0]:
             return triangle_light_pdf(geometry[10][light_index], geometry[11][light_index], dist,
-                                      cos_light)
+                                      abs(dot(d, n)))
     _, _, omc = sphere_cone(p, spheres[s, 0], spheres[s, 1], spheres[s, 2], spheres[s, 3])
     if omc <= 0.0:
         return 0.0
-    if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
+    if (HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT) and by_power:
         return cone_pdf(omc) * geometry[10][light_index]
     return cone_pdf(omc) / lights.shape[0]
 
 
 @kernel
 def light_sample(geometry, emissions, o, n, albedo, dmode, u_choice, u1, u2, mk, alpha, eta_c, k_c,
-                 wo, eta_rel):
+                 wo, eta_rel, by_power):
     """One light sample for next-event estimation at the point o (facing normal n) of a
     diffuse or rough surface of kind mk (for a rough one: GGX alpha, a conductor's eta_c and
     k_c, a dielectric's eta_rel = n(other side) / n(this side); wo back along the arriving ray;
-    albedo: the reflectance that tints it). It takes the emission array alone, not the
-    materials tuple: each array of a tuple a helper receives costs reference counting per call.
+    albedo: the reflectance that tints it; by_power: as light_pdf's). It takes the emission
+    array alone, not the materials tuple: each array of a tuple a helper receives costs
+    reference counting per call.
     Returns
     (direction wi, the light's object id, its contribution / throughput if nothing blocks wi,
     MIS-weighted against BSDF sampling with the power heuristic; ok False when the sample
@@ -274,7 +315,7 @@ def light_sample(geometry, emissions, o, n, albedo, dmode, u_choice, u1, u2, mk,
     spheres, sphere_material, lights = geometry[0], geometry[1], geometry[5]
     ns = spheres.shape[0]
     nl = lights.shape[0]
-    if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
+    if (HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT) and by_power:
         k = choose_light(geometry[9], u_choice)
     else:
         k = min(int(u_choice * nl), nl - 1)
@@ -313,7 +354,7 @@ def light_sample(geometry, emissions, o, n, albedo, dmode, u_choice, u1, u2, mk,
         wi = sample_cone(axis, omc, u1, u2)
         cos_l = dot(wi, n)
         ok = omc > 0.0 and cos_l > 0.0
-        if HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT:
+        if (HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT) and by_power:
             # Chosen by power among the lights (the sky among them): as light_pdf says.
             p_light = cone_pdf(omc) * geometry[10][k]
         else:
@@ -364,6 +405,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
     rr_mode = iparams[codes.I_RR_MODE]
     rr_start = iparams[codes.I_RR_START]
     rr_stop = fparams[codes.P_RR_STOP]
+    use_nee, use_lens, use_env, by_power = scene_uses(iparams)
     ns = spheres.shape[0]
     rays = 0
     invalid = 0
@@ -379,7 +421,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 
                 o = (fparams[codes.P_CAM_POS], fparams[codes.P_CAM_POS + 1],
                      fparams[codes.P_CAM_POS + 2])
-                if HAS_THIN_LENS:
+                if HAS_THIN_LENS and use_lens:
                     lens_dim = iparams[codes.I_LENS_DIM]
                     lu, lv = sample_pair(sampler, pix_key, smp_key, s, lens_dim + C.DIM_LENS_U)
                     o, d = thin_lens_ray(fparams, o, d, lu, lv)
@@ -414,11 +456,11 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     rays += 1
                     t, hit = closest_hit(geometry, o, d, leaving, inward)
                     if hit < 0:
-                        if HAS_ENVIRONMENT:
+                        if HAS_ENVIRONMENT and use_env:
                             sky = env_radiance(geometry[ENV_FRAME], geometry[ENV_TEXELS], d[0],
                                                d[1], d[2])
                             w_mis = 1.0
-                            if HAS_NEE and bsdf_pdf > 0.0:
+                            if HAS_NEE and use_nee and bsdf_pdf > 0.0:
                                 p_light = geometry[10][geometry[5].shape[0]] * env_pdf(
                                     geometry[ENV_FRAME], geometry[ENV_TEXELS],
                                     geometry[ENV_COL_CDF], geometry[ENV_CELL_PDF], d[0], d[1], d[2])
@@ -445,14 +487,14 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     # found it.
                     if HAS_EMISSION and emissive[m]:
                         w_mis = 1.0
-                        if HAS_NEE and bsdf_pdf > 0.0:
+                        if HAS_NEE and use_nee and bsdf_pdf > 0.0:
                             li = -1
                             if hit < ns:
                                 li = sphere_light[hit]
                             elif HAS_TRIANGLE_LIGHTS and hit < ns + nt:
                                 li = tri_light[hit - ns]
                             if li >= 0:
-                                p_light = light_pdf(geometry, o, li, t, abs(dot(d, n)))
+                                p_light = light_pdf(geometry, o, li, t, d, n, by_power)
                                 w_mis = bsdf_pdf * bsdf_pdf / (bsdf_pdf * bsdf_pdf
                                                                + p_light * p_light)
                         e = emissions[m]
@@ -468,6 +510,8 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     entering = dot(d, n) < 0.0
                     nf = n if entering else scale(n, -1.0)
                     mk = kind[m]
+                    glossy = (HAS_CONDUCTOR and mk == codes.MAT_CONDUCTOR) or (
+                        HAS_ROUGH_GLASS and mk == codes.MAT_ROUGH_GLASS)
                     # The reflectance that tints the surface: its albedo, or its texture at p.
                     if HAS_TEXTURES and mat_tex[m] >= 0:
                         if HAS_SPHERES and hit < ns:
@@ -482,36 +526,46 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                     else:
                         a = albedos[m]
                         refl = (a[0], a[1], a[2])
+                    # A rough surface's GGX alpha, a conductor's complex IOR, n(other side) /
+                    # n(this side), and the direction back along the arriving ray.
+                    if glossy:
+                        ce, ck = cond_etas[m], cond_ks[m]
+                        eta_c, k_c = (ce[0], ce[1], ce[2]), (ck[0], ck[1], ck[2])
+                        alpha = roughs[m]
+                        eta_rel = iors[m] if entering else 1.0 / iors[m]
+                        wo = scale(d, -1.0)
+                    else:
+                        eta_c, k_c, alpha, eta_rel, wo = refl, refl, 0.0, 1.0, d
+                    # Next-event estimation at diffuse and rough surfaces: one light sample and
+                    # one shadow ray, from this one call site each for every material (light_
+                    # visible says why).
+                    if HAS_NEE and use_nee and (
+                            (HAS_DIFFUSE and mk == codes.MAT_DIFFUSE and max_component(refl) > 0.0)
+                            or (glossy and alpha != 0.0)):
+                        o_light = spawn(p, nf, t, nf)
+                        lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
+                        wi, light, direct, lit = light_sample(
+                            geometry, emissions, o_light, nf, refl, dmode,
+                            sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
+                            lu, lv, mk, alpha, eta_c, k_c, wo, eta_rel, by_power)
+                        if lit:
+                            rays += 1
+                            if light_visible(geometry, o_light, wi, hit, not entering, light):
+                                radiance = add(radiance, mul(throughput, direct))
                     if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
                         albedo = refl
                         o = spawn(p, nf, t, nf)
-                        if HAS_NEE and max_component(albedo) > 0.0:
-                            lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
-                            wi, light, direct, lit = light_sample(
-                                geometry, emissions, o, nf, albedo, dmode,
-                                sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
-                                lu, lv, mk, 0.0, refl, refl, d, 1.0)
-                            if lit:
-                                rays += 1
-                                if light_visible(geometry, o, wi, hit, not entering, light):
-                                    radiance = add(radiance, mul(throughput, direct))
                         bu, bv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U)
                         d, wfactor, pdf, _ = sample_diffuse(nf, bu, bv, dmode)
                         throughput = mul(throughput, scale(albedo, wfactor))
-                        bsdf_pdf = pdf if HAS_NEE else 0.0
+                        bsdf_pdf = pdf if HAS_NEE and use_nee else 0.0
                     elif HAS_MIRROR and mk == codes.MAT_MIRROR:
                         d = reflect(d, nf)
                         throughput = mul(throughput, refl)
                         o = spawn(p, n, t, d)
                         bsdf_pdf = 0.0
-                    elif (HAS_CONDUCTOR and mk == codes.MAT_CONDUCTOR) or (
-                            HAS_ROUGH_GLASS and mk == codes.MAT_ROUGH_GLASS):
-                        ce, ck = cond_etas[m], cond_ks[m]
+                    elif glossy:
                         spec = refl
-                        eta_c, k_c = (ce[0], ce[1], ce[2]), (ck[0], ck[1], ck[2])
-                        alpha = roughs[m]
-                        eta_rel = iors[m] if entering else 1.0 / iors[m]  # n(other) / n(this)
-                        wo = scale(d, -1.0)
                         if alpha == 0.0:
                             # A smooth conductor: a mirror tinted by the exact Fresnel term.
                             d = reflect(d, nf)
@@ -520,22 +574,12 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                             bsdf_pdf = 0.0
                         else:
                             o = spawn(p, nf, t, nf)
-                            if HAS_NEE:
-                                lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
-                                wi, light, direct, lit = light_sample(
-                                    geometry, emissions, o, nf, spec, dmode,
-                                    sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
-                                    lu, lv, mk, alpha, eta_c, k_c, wo, eta_rel)
-                                if lit:
-                                    rays += 1
-                                    if light_visible(geometry, o, wi, hit, not entering, light):
-                                        radiance = add(radiance, mul(throughput, direct))
                             bu, bv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_U)
                             d, weight, pdf, refracted = glossy_sample(
                                 mk, alpha, eta_rel, eta_c, k_c, spec, nf, wo, bu, bv,
                                 sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_BSDF_CHOICE))
                             throughput = mul(throughput, weight)
-                            bsdf_pdf = pdf if HAS_NEE and not refracted else 0.0
+                            bsdf_pdf = pdf if HAS_NEE and use_nee and not refracted else 0.0
                             if refracted:
                                 eta_scale *= eta_rel * eta_rel  # as smooth glass's 1 / eta^2
                                 o = spawn(p, n, t, d)

@@ -23,10 +23,15 @@ Two decorators, one set of options:
   against images of the all-inlined kernels.
 
 Options both share:
-- ``fastmath={"contract"}``: lets LLVM fuse a*b+c into FMA instructions, as GCC does by default
-  (-ffp-contract=fast); 0.89x -> 1.03x the C++ baseline. Only contraction: no flag that assumes
-  NaN away (the film's invalid-sample check relies on NaN) or reassociates sums (results stay
-  bit-reproducible).
+- no fastmath flag: every multiply and add rounds on its own, except where kernels.vec.fma
+  fuses them explicitly (dot products, a + b * t, a frame's from_local). LLVM's own contraction
+  (``fastmath={"contract"}``, which these kernels had) fuses wherever a multiply and an add meet
+  in one basic block, and that depends on the code around them: the universal kernel and a
+  scene's own variant then differed in the last bit of a few pixels in 10,000 (the room at
+  96x96, 8 spp; a sphere light's pdf merged from four branches instead of two). Explicit fusion
+  gives every variant the same bits at the same speed (docs/performance.md, "Explicit FMA"). No
+  flag that assumes NaN away (the film's invalid-sample check relies on NaN) or reassociates
+  sums.
 - ``error_model="numpy"``: no ZeroDivisionError checks in the inner loops; a division by zero
   gives inf or NaN, which the invalid-sample check catches.
 - ``cache=True``: compiled code is kept on disk, in a folder versioned by the kernel sources.
@@ -42,7 +47,7 @@ inlining.install()  # before any kernel compiles: the same code, far less time c
 # Every kernel's cache lives in the folder of this exact kernel source version (tracer.cache).
 numba.config.CACHE_DIR = str(cache_dir())
 
-_OPTIONS = dict(cache=True, error_model="numpy", nogil=True, fastmath={"contract"})
+_OPTIONS = dict(cache=True, error_model="numpy", nogil=True, fastmath=False)
 
 kernel = njit(inline="always", **_OPTIONS)
 shared_kernel = njit(**_OPTIONS)

@@ -6,8 +6,9 @@ edge is evaluated from the same transformed vertices by both of its triangles, o
 a.x b.y - a.y b.x and once as b.x a.y - b.y a.x: with each product and the difference rounded
 once these are exact negations, so a ray through the edge has a sign for it that the two
 triangles agree on, and it cannot pass between them. Fused multiply-adds would break that
-symmetry (one product rounded, the other exact), so the edge function keeps its products out
-of the contraction every other kernel allows (see edge_function).
+symmetry (one product rounded, the other exact). The kernels fuse only where kernels.vec.fma
+says (kernels.jit), never here; edge_function's form keeps its products apart even where a
+compiler would contract (it was written when the kernels let LLVM contract everywhere).
 
 Triangles are rows of 9 floats: the three vertices. Each vertex is stored as given (no
 precomputed edges), so neighbours see bit-identical shared vertices.

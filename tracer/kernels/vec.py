@@ -1,7 +1,32 @@
-"""3-vector algebra on float64 tuples."""
+"""3-vector algebra on float64 tuples, and fma: the one fused multiply-add of the kernels.
+
+The kernels compile without floating-point contraction (kernels.jit says why) and fuse a * b + c
+where this module says so, with fma: an explicit fused multiply-add is one rounding wherever it
+is inlined, so every kernel variant computes the same bits.
+"""
 import math
 
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
+
 from .jit import kernel
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """a * b + c with one rounding (llvm.fma: one instruction where the CPU has FMA)."""
+    if not all(isinstance(t, (types.Float, types.Integer)) for t in (a, b, c)):
+        return None
+    sig = types.float64(a, b, c)
+
+    def codegen(context, builder, signature, args):
+        values = [context.cast(builder, v, t, types.float64) for v, t in zip(args, signature.args)]
+        double = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [double],
+                                              ir.FunctionType(double, [double] * 3))
+        return builder.call(fn, values)
+    return sig, codegen
 
 
 @kernel
@@ -26,13 +51,14 @@ def mul(a, b):
 
 @kernel
 def madd(a, b, s):
-    """a + b * s"""
-    return (a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s)
+    """a + b * s, fused."""
+    return (fma(b[0], s, a[0]), fma(b[1], s, a[1]), fma(b[2], s, a[2]))
 
 
 @kernel
 def dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    """Fused as GCC and Clang contract it (-ffp-contract=fast)."""
+    return fma(a[2], b[2], fma(a[1], b[1], a[0] * b[0]))
 
 
 @kernel
@@ -70,5 +96,5 @@ def orthonormal_basis(n):
 @kernel
 def from_local(u, v, n, x, y, z):
     """The world vector x u + y v + z n."""
-    return (u[0] * x + v[0] * y + n[0] * z, u[1] * x + v[1] * y + n[1] * z,
-            u[2] * x + v[2] * y + n[2] * z)
+    return (fma(n[0], z, fma(v[0], y, u[0] * x)), fma(n[1], z, fma(v[1], y, u[1] * x)),
+            fma(n[2], z, fma(v[2], y, u[2] * x)))
