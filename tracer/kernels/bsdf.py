@@ -6,7 +6,7 @@ import math
 
 from . import codes
 from .jit import kernel
-from .vec import from_local, madd, orthonormal_basis, scale
+from .vec import dot, from_local, madd, orthonormal_basis, scale
 
 TWO_PI = 2.0 * math.pi
 INV_PI = 1.0 / math.pi
@@ -40,7 +40,7 @@ def diffuse_pdf(cos_theta, mode):
 
 @kernel
 def reflect(d, n):
-    return madd(d, n, -2.0 * (d[0] * n[0] + d[1] * n[1] + d[2] * n[2]))
+    return madd(d, n, -2.0 * dot(d, n))
 
 
 @kernel

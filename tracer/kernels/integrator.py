@@ -45,7 +45,7 @@ from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_l
 from .sampling import pixel_key, sample_dim, sample_key, sample_pair
 from .shapes import plane_distance, sphere_distance
 from .triangles import ray_frame, triangle_distance, triangle_normal, triangle_point
-from .vec import add, dot, madd, max_abs, max_component, mul, normalize, scale, sub
+from .vec import dot, fma, madd, max_abs, max_component, mul, mul_add, normalize, scale, sub
 
 # --- features: tracer.specialise rewrites this block for each scene ---
 HAS_SPHERES = True
@@ -551,7 +551,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                         if lit:
                             rays += 1
                             if light_visible(geometry, o_light, wi, hit, not entering, light):
-                                radiance = add(radiance, mul(throughput, direct))
+                                radiance = mul_add(throughput, direct, radiance)
                     if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
                         albedo = refl
                         o = spawn(p, nf, t, nf)
@@ -626,7 +626,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                 half = sum_a if (s & 1) == 0 else sum_b
                 for c in range(3):
                     half[j, i, c] += value[c]
-                    sum_sq[j, i, c] += value[c] * value[c]
+                    sum_sq[j, i, c] = fma(value[c], value[c], sum_sq[j, i, c])
                 count[j, i] += 1
     return rays, invalid
 

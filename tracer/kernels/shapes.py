@@ -41,10 +41,10 @@ def sphere_roots(cx, cy, cz, radius, o, d):
 @kernel
 def plane_distance(nx, ny, nz, offset, o, d):
     """Ray parameter where the ray meets the plane n.x = offset; inf when parallel or behind."""
-    denom = nx * d[0] + ny * d[1] + nz * d[2]
+    denom = dot((nx, ny, nz), d)
     if denom == 0.0:
         return INF
-    t = (offset - (nx * o[0] + ny * o[1] + nz * o[2])) / denom
+    t = (offset - dot((nx, ny, nz), o)) / denom
     if t > 0.0:
         return t
     return INF

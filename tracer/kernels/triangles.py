@@ -16,7 +16,7 @@ precomputed edges), so neighbours see bit-identical shared vertices.
 import math
 
 from .jit import kernel
-from .vec import cross, normalize
+from .vec import cross, fma, normalize
 
 INF = math.inf
 
@@ -59,12 +59,12 @@ def sheared_edges(tris, k, o, kx, ky, kz, sx, sy):
     z0 = tris[k, kz] - o[kz]
     z1 = tris[k, 3 + kz] - o[kz]
     z2 = tris[k, 6 + kz] - o[kz]
-    x0 = tris[k, kx] - o[kx] + sx * z0
-    y0 = tris[k, ky] - o[ky] + sy * z0
-    x1 = tris[k, 3 + kx] - o[kx] + sx * z1
-    y1 = tris[k, 3 + ky] - o[ky] + sy * z1
-    x2 = tris[k, 6 + kx] - o[kx] + sx * z2
-    y2 = tris[k, 6 + ky] - o[ky] + sy * z2
+    x0 = fma(sx, z0, tris[k, kx] - o[kx])
+    y0 = fma(sy, z0, tris[k, ky] - o[ky])
+    x1 = fma(sx, z1, tris[k, 3 + kx] - o[kx])
+    y1 = fma(sy, z1, tris[k, 3 + ky] - o[ky])
+    x2 = fma(sx, z2, tris[k, 6 + kx] - o[kx])
+    y2 = fma(sy, z2, tris[k, 6 + ky] - o[ky])
     return (edge_function(x1, y1, x2, y2), edge_function(x2, y2, x0, y0),
             edge_function(x0, y0, x1, y1), z0, z1, z2)
 
@@ -80,7 +80,7 @@ def triangle_distance(tris, k, o, frame):
     det = e0 + e1 + e2
     if det == 0.0:
         return INF
-    t = (e0 * z0 + e1 * z1 + e2 * z2) * sz / det
+    t = fma(e2, z2, fma(e1, z1, e0 * z0)) * sz / det
     if t > 0.0:
         return t
     return INF

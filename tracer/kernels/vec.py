@@ -56,6 +56,12 @@ def madd(a, b, s):
 
 
 @kernel
+def mul_add(a, b, c):
+    """a * b + c component by component, fused."""
+    return (fma(a[0], b[0], c[0]), fma(a[1], b[1], c[1]), fma(a[2], b[2], c[2]))
+
+
+@kernel
 def dot(a, b):
     """Fused as GCC and Clang contract it (-ffp-contract=fast)."""
     return fma(a[2], b[2], fma(a[1], b[1], a[0] * b[0]))
@@ -88,8 +94,8 @@ def orthonormal_basis(n):
     sign = math.copysign(1.0, n[2])
     a = -1.0 / (sign + n[2])
     b = n[0] * n[1] * a
-    u = (1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0])
-    v = (b, sign + n[1] * n[1] * a, -n[1])
+    u = (fma(sign * n[0] * n[0], a, 1.0), sign * b, -sign * n[0])
+    v = (b, fma(n[1] * n[1], a, sign), -n[1])
     return u, v
 
 
