@@ -24,12 +24,12 @@ Two decorators, one set of options:
 
 Options both share:
 - no fastmath flag: every multiply and add rounds on its own, except where kernels.vec.fma
-  fuses them explicitly (dot products, a + b * t, a frame's from_local). LLVM's own contraction
-  (``fastmath={"contract"}``, which these kernels had) fuses wherever a multiply and an add meet
-  in one basic block, and that depends on the code around them: the universal kernel and a
+  fuses them explicitly (dot products, a + b * t, the plane and triangle tests, the camera
+  ray). LLVM's own contraction (``fastmath={"contract"}``, which these kernels had) fuses
+  wherever a multiply and an add meet in one basic block, and that depends on the code around them: the universal kernel and a
   scene's own variant then differed in the last bit of a few pixels in 10,000 (the room at
   96x96, 8 spp; a sphere light's pdf merged from four branches instead of two). Explicit fusion
-  gives every variant the same bits at the same speed (docs/performance.md, "Explicit FMA"). No
+  gives every variant the same bits (docs/performance.md, "The universal kernel"). No
   flag that assumes NaN away (the film's invalid-sample check relies on NaN) or reassociates
   sums.
 - ``error_model="numpy"``: no ZeroDivisionError checks in the inner loops; a division by zero
