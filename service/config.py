@@ -63,8 +63,9 @@ class Settings(BaseModel):
     #: smaller tiles and passes to fit, from a fixed probe of its rays per sample (workers.split).
     #: 4 million: about a core-second of the room's rays (docs/performance.md, "Time budgets").
     task_max_rays: int = Field(4_000_000, ge=1)
-    #: At start-up, compile (or load) the kernels of the built-in scenes in the background: most
-    #: course scenes use the same features as the room, so their first preview comes fast.
+    #: At start-up, compile (or load) in the background the room's kernel (most course scenes
+    #: use its features), then the universal kernel (any scene renders on it at once while its
+    #: own compiles: tracer.specialise.UNIVERSAL), then the other built-in scenes'.
     prewarm: bool = True
     #: Niceness added to local worker processes: renders run at a lower CPU priority than the
     #: service process, so the API and the pass engine stay responsive while renders saturate

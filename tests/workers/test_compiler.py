@@ -52,3 +52,23 @@ def test_a_compile_process_leaves_a_kernel_another_process_loads(tmp_path, monke
     fresh = KernelCompiler()
     assert fresh.compile(scene) == 0.0 and fresh.compiles_started == 0
     fresh.shutdown()
+
+
+def test_with_the_universal_kernel_on_disk_a_job_does_not_wait_for_its_own_compile(tmp_path,
+                                                                                     monkeypatch):
+    """renderable returns at once while the scene's own compile runs where the universal kernel
+    is on disk (its marker here: nothing renders), and the compile is under way meanwhile."""
+    from tracer.specialise import UNIVERSAL, kernel_features, mark_ready, rendering_variant
+    monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))  # nothing compiled
+    scene = compile_scene(parse_scene(SCENES["planes_only"]))
+    own = kernel_features(scene.features)
+    assert rendering_variant(scene.features) == own  # no universal: its own, compiled on first use
+    mark_ready(UNIVERSAL)
+    assert rendering_variant(scene.features) == UNIVERSAL
+    compiler = KernelCompiler(processes=1)
+    try:
+        assert compiler.renderable(scene) == 0.0
+        assert compiler.compiles_started == 1 and compiler.busy()  # its own, in the background
+    finally:
+        compiler.shutdown()  # abandoned mid-compile: nothing is left in the cache
+    assert not kernel_ready(scene.features)
