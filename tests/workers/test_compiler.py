@@ -58,8 +58,10 @@ def test_with_the_universal_kernel_on_disk_a_job_does_not_wait_for_its_own_compi
                                                                                      monkeypatch):
     """renderable returns at once while the scene's own compile runs where the universal kernel
     is on disk (its marker here: nothing renders), and the compile is under way meanwhile."""
+    from tracer import specialise
     from tracer.specialise import UNIVERSAL, kernel_features, mark_ready, rendering_variant
     monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))  # nothing compiled
+    monkeypatch.setattr(specialise, "_warm", set())  # nor run in this process by other tests
     scene = compile_scene(parse_scene(SCENES["planes_only"]))
     own = kernel_features(scene.features)
     assert rendering_variant(scene.features) == own  # no universal: its own, compiled on first use
