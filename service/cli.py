@@ -54,7 +54,7 @@ def cmd_render(args) -> None:
     from tqdm import tqdm
 
     from tracer import compile_scene, pass_schedule, tile_grid, warm_up, write_image
-    from tracer.specialise import UNIVERSAL, rendering_variant
+    from tracer.specialise import UNIVERSAL, rendering_variant, universal_first
     from workers import LocalPool, lifeline
     from workers.compiler import KernelCompiler
     from workers.farm import render_progressive, warm_pool
@@ -86,15 +86,15 @@ def cmd_render(args) -> None:
     compiler = None
     try:
         t0 = time.perf_counter()
-        if rendering_variant(compiled.features) == UNIVERSAL:
+        variant = rendering_variant(compiled.features)
+        on_universal = variant == UNIVERSAL
+        if on_universal and not universal_first():
             # The scene's own kernel is not compiled yet, the universal one is: render on it
             # (the same bits) while a compile process makes the scene's own, which the workers
             # take up once it is on disk.
             compiler = KernelCompiler(processes=1)
             compiler.ensure(compiled)
-            warm_up(compiled, UNIVERSAL)
-        else:
-            warm_up(compiled)  # compile once here; the workers then load it from the disk cache
+        warm_up(compiled, variant)  # loads it from the disk cache (or compiles it here)
         warm_pool(pool, compiled)
         compile_s = time.perf_counter() - t0
         tiles = tile_grid(compiled.width, compiled.height, args.tile_size)
@@ -118,6 +118,8 @@ def cmd_render(args) -> None:
     if compiler is not None:
         print("rendered on the universal kernel while the scene's own compiled (the same bits; "
               "`paintfarm warm` says more)")
+    elif on_universal:
+        print("rendered on the universal kernel (PAINTFARM_UNIVERSAL_FIRST)")
     print("convergence (estimated from the film's own variance):")
     print(f"  {'elapsed_s':>9}  {'spp':>6}  {'relmse':>10}  {'rmse':>10}")
     for el, spp, rel, rmse in curve:

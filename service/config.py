@@ -67,6 +67,13 @@ class Settings(BaseModel):
     #: use its features), then the universal kernel (any scene renders on it at once while its
     #: own compiles: tracer.specialise.UNIVERSAL), then the other built-in scenes'.
     prewarm: bool = True
+    #: A job (width x height x spp) this large starts its scene's own kernel compile where the
+    #: universal kernel renders it meanwhile; a smaller one stays on the universal kernel. The
+    #: own compile takes one core 20-85 s and the universal kernel renders at 0.9-1.0x its speed
+    #: (docs/performance.md, "The universal kernel"): on a short job the compile costs more than
+    #: it saves. 32 Mi samples is about half a minute of the room on 2 cores; later jobs of the
+    #: same feature set (a course's submissions) share the compile.
+    own_kernel_min_samples: int = Field(32 << 20, ge=0)
     #: Niceness added to local worker processes: renders run at a lower CPU priority than the
     #: service process, so the API and the pass engine stay responsive while renders saturate
     #: the cores (0 turns it off; see docs/performance.md, "Worker niceness").

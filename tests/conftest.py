@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
 import uuid
@@ -31,6 +32,16 @@ os.environ[LEFTOVER_MARKER] = _TOKEN
 # a browser test waiting on a 25 s compile could wait past its 120 s timeout. The niceness itself
 # is tested in tests/workers/test_nice.py.
 os.environ.setdefault("PAINTFARM_WORKER_NICE", "0")
+
+# Every scene renders on the universal kernel unless a test asks for a scene's own variant: one
+# compile of about two minutes, started with the session (tests/prewarm.py), instead of one of
+# 20-85 s per feature set the tests use (the bits are the same: tests/tracer/
+# test_universal_kernel.py). The tests of the own variants name them; the slow run compares
+# every feature set's own variant with the stored images.
+os.environ.setdefault("PAINTFARM_UNIVERSAL_FIRST", "1")
+#: "0" leaves the session's kernels to the first test that needs them (no background compile).
+PREWARM_ENV = "PAINTFARM_TEST_PREWARM"
+_prewarm: "subprocess.Popen | None" = None
 
 
 def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
@@ -60,7 +71,31 @@ def session_processes(token: str = _TOKEN) -> list[tuple[int, str]]:
     return found
 
 
+def pytest_sessionstart(session):
+    """In the controlling process: compile the session's kernels in the background."""
+    global _prewarm
+    if hasattr(session.config, "workerinput") or os.environ.get(PREWARM_ENV) == "0" or \
+            session.config.option.collectonly:
+        return
+    root = Path(__file__).resolve().parents[1]
+    _prewarm = subprocess.Popen([sys.executable, "-m", "tests.prewarm"], cwd=root,
+                                start_new_session=True)
+
+
+def _stop_prewarm() -> None:
+    """A session shorter than the compiles (one test file, say) stops them: the kernel half
+    compiled leaves nothing in the disk cache."""
+    if _prewarm is not None and _prewarm.poll() is None:
+        try:
+            os.killpg(_prewarm.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        _prewarm.wait()
+
+
 def pytest_sessionfinish(session, exitstatus):
+    if not hasattr(session.config, "workerinput"):
+        _stop_prewarm()
     if not sys.platform.startswith("linux"):
         return
     if hasattr(session.config, "workerinput"):

@@ -124,3 +124,14 @@ def zip_bytes(entries: dict, symlinks=()) -> bytes:
             info.external_attr = (stat.S_IFLNK | 0o777) << 16
             zf.writestr(info, target)
     return buf.getvalue()
+
+
+def compiled_for_the_session(features) -> bool:
+    """Is this the variant of the room (the default scene), the one own variant the test
+    session compiles (tests/prewarm.py)? The default run renders own variants of these only;
+    every other feature set's own variant is compared under `-m slow`, and the default run
+    renders those scenes on the universal kernel, the same bits."""
+    from tracer import DEFAULT_SCENE, compile_scene, load_scene
+    from tracer.specialise import kernel_features
+    room = compile_scene(load_scene(DEFAULT_SCENE)).features
+    return kernel_features(features) == kernel_features(room)

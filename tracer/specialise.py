@@ -52,6 +52,13 @@ ALWAYS_COMPILED = ("spheres", "planes", "diffuse", "mirror", "glass", "emission"
 #: of the first scene (`paintfarm warm`, the service's prewarm) and renders a job whose own
 #: variant is not compiled yet; the job's own takes over once it is (rendering_variant).
 UNIVERSAL = "universal"
+#: Environment variable: "1" renders every scene whose own variant is not compiled on the
+#: universal kernel, compiled (once per machine) if it is not yet, and never compiles a scene's
+#: own unless asked for by name. For a machine that renders small scenes of many feature sets,
+#: the test suite above all (tests/conftest.py): one compile of about two minutes instead of one
+#: of 20-85 s per feature set. Unset (the default), a scene on a machine without the universal
+#: kernel compiles its own, the shorter wait for one scene.
+UNIVERSAL_FIRST_ENV = "PAINTFARM_UNIVERSAL_FIRST"
 _loaded: dict = {}
 _loading = threading.Lock()  # one import (and compile) of a variant at a time per process
 
@@ -198,15 +205,42 @@ def tile_kernel(features):
     return kernel_module(features).render_tile_kernel
 
 
+def compiling_now(features) -> bool:
+    """Does some process hold the variant's compile lock (first_run) at this moment?"""
+    lock_file = cache_dir() / f"{variant_name(features)}.lock"
+    if not lock_file.exists():
+        return False
+    try:
+        import fcntl
+    except ImportError:  # no fcntl (Windows): no lock to ask
+        return False
+    with open(lock_file, "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(lock, fcntl.LOCK_UN)
+    return False
+
+
+def universal_first() -> bool:
+    """Is UNIVERSAL_FIRST_ENV set: the universal kernel before any scene's own?"""
+    return os.environ.get(UNIVERSAL_FIRST_ENV, "") == "1"
+
+
 def rendering_variant(features):
     """The variant that renders a scene's next samples: its own once this process has run it or
     some process has compiled it; until then the universal one, where that is compiled; else its
-    own (compiled on first run). The two give the same bits, so tiles and processes of one job
-    may differ in which they use, and a job moves to its own variant, faster per sample, as soon
-    as a compile process leaves it on disk."""
+    own (compiled on first run), or the universal one where universal_first() says so, unless
+    some process is compiling the scene's own right then (a shorter compile to wait for: the
+    test session compiles the room's own beside the universal one). The two give the same
+    bits, so tiles and processes of one job may differ in which they use, and a job moves to its
+    own variant, faster per sample, as soon as a compile process leaves it on disk."""
     own = kernel_features(features)
     if own in _warm or kernel_ready(own):
         return own
     if UNIVERSAL in _warm or kernel_ready(UNIVERSAL):
+        return UNIVERSAL
+    if universal_first() and not compiling_now(own):
         return UNIVERSAL
     return own

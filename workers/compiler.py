@@ -17,7 +17,9 @@ cache, which writes atomically: the next start compiles it again); they stay up 
 
 Where the universal kernel is compiled (tracer.specialise.UNIVERSAL: `paintfarm warm`, the
 service's prewarm), a job does not wait for its own compile at all (renderable): the universal
-kernel renders it, the same bits, until its own is on disk.
+kernel renders it, the same bits, until its own is on disk, and a short job never compiles its
+own (own_min_samples: the universal kernel runs at ~0.9x, so a compile of 20-85 s repays itself
+only over minutes of rendering).
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ from concurrent.futures.process import BrokenProcessPool
 
 from . import lifeline
 from tracer import CompiledScene, Features, warm_up
-from tracer.specialise import UNIVERSAL, kernel_features, kernel_ready
+from tracer.specialise import (UNIVERSAL, compiling_now, kernel_features, kernel_ready,
+                               universal_first)
 
 
 def _lower_priority(nice: int) -> None:
@@ -52,11 +55,14 @@ def default_processes() -> int:
 
 
 class KernelCompiler:
-    def __init__(self, processes: int | None = None, nice: int = 0):
+    def __init__(self, processes: int | None = None, nice: int = 0, own_min_samples: int = 0):
+        """own_min_samples: the fewest samples (pixels x spp) of a job that renderable starts the
+        scene's own compile for where the universal kernel renders it meanwhile (0: every job)."""
         if processes is not None and processes < 1:
             raise ValueError("processes: must be >= 1")
         self._processes = processes or default_processes()
         self._nice = nice
+        self._own_min_samples = own_min_samples
         self._lock = threading.Lock()
         self._pool: ProcessPoolExecutor | None = None  # started on the first compile
         self._compiles: dict[Features, Future] = {}
@@ -80,15 +86,27 @@ class KernelCompiler:
             self._compiles[features] = future
             return future
 
-    def renderable(self, scene: CompiledScene) -> float:
-        """Start the scene's own compile (or find it on disk) and return once some variant can
-        render the scene: at once where the universal one is compiled, which renders it until
-        its own is (tracer.specialise.rendering_variant: the same bits); else when its own is.
-        Seconds waited for a compile."""
-        own = self.ensure(scene)
-        if not own.done() and kernel_ready(UNIVERSAL):
+    def renderable(self, scene: CompiledScene, samples: int | None = None) -> float:
+        """Return once some variant can render the scene (samples: the job's pixels x spp, None:
+        unknown); seconds waited for a compile. The variant is the one
+        tracer.specialise.rendering_variant then picks (they all give the same bits):
+        - the scene's own, on disk: at once;
+        - the universal one, on disk: at once; the scene's own compile starts meanwhile for a job
+          of at least own_min_samples (or of unknown size), and the job moves to it once it is
+          on disk;
+        - with specialise.universal_first(): the universal one, once it is compiled (or its own,
+          where a process is compiling that already);
+        - else its own, once it is compiled."""
+        own = kernel_features(scene.features)
+        if kernel_ready(own):
+            return self.ensure(scene).result()  # 0.0: nothing to compile
+        if kernel_ready(UNIVERSAL):
+            if not universal_first() and (samples is None or samples >= self._own_min_samples):
+                self.ensure(scene)
             return 0.0
-        return own.result()
+        if universal_first() and not compiling_now(own):
+            return self.ensure(scene, UNIVERSAL).result()
+        return self.ensure(scene).result()
 
     def busy(self) -> bool:
         """Is any compile running or waiting?"""

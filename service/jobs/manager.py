@@ -177,7 +177,8 @@ class JobManager:
         #: Compiles new jobs' scenes for their warnings, off the request path.
         self.scene_warnings = SceneWarnings(self)
         #: Compiles each new feature set's kernel in a process of its own, all at once.
-        self.compiler = KernelCompiler(nice=settings.worker_nice)
+        self.compiler = KernelCompiler(nice=settings.worker_nice,
+                                       own_min_samples=settings.own_kernel_min_samples)
         for record in store.load_all():
             self._restore(record)
         self._dispatcher = threading.Thread(target=self._dispatch, name="job-dispatcher", daemon=True)

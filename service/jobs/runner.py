@@ -47,8 +47,10 @@ class JobRunner:
             self.manager.scene_warnings.remember(rec.scene, compiled.warnings)
             # Compiled once in a compile process (at once with other jobs' new feature sets);
             # the workers load it from the disk cache. Until then the universal kernel renders
-            # the job, where it is compiled: the same bits (workers.compiler.renderable).
-            self.manager.compiler.renderable(compiled)
+            # the job, where it is compiled: the same bits; a short job stays on it
+            # (workers.compiler.renderable).
+            self.manager.compiler.renderable(
+                compiled, compiled.width * compiled.height * rec.spp_target)
             if job.film is None:
                 job.film = Film(compiled.width, compiled.height)
             rec.started_at = rec.started_at or _now()

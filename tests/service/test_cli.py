@@ -1,5 +1,6 @@
 """The paintfarm command line, as a user runs it."""
 import json
+import os
 import subprocess
 import sys
 
@@ -9,9 +10,9 @@ from tests.service.conftest import ROOT, room
 from tracer import compile_scene, read_image
 
 
-def paintfarm(*args, check=True):
+def paintfarm(*args, check=True, env=None):
     return subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, check=check,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, env=env)
 
 
 def test_render_writes_images_and_reports(tmp_path):
@@ -39,9 +40,11 @@ def test_after_warm_a_new_kind_of_scene_renders_at_once_on_the_universal_kernel(
     path = tmp_path / "lens.json"
     path.write_text(json.dumps(d))
     assert not kernel_ready(compile_scene(parse_scene(d)).features)
+    # As a user's machine renders it: the scene's own compile starts in the background.
+    own_when_ready = {k: v for k, v in os.environ.items() if k != "PAINTFARM_UNIVERSAL_FIRST"}
     out = paintfarm("render", str(path), "--workers", "2", "--quiet", "--tile-size", "8",
-                    "-o", str(tmp_path / "lens.exr")).stdout
-    assert "rendered on the universal kernel" in out
+                    "-o", str(tmp_path / "lens.exr"), env=own_when_ready).stdout
+    assert "rendered on the universal kernel while the scene's own compiled" in out
     expected = render(parse_scene(d), tile_size=8, variant=UNIVERSAL).image().astype(np.float32)
     assert np.array_equal(read_image(tmp_path / "lens.exr"), expected)
 

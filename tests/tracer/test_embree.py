@@ -322,12 +322,12 @@ def test_same_bits_with_one_and_two_workers():
 _CHILD = """
 import hashlib, json, sys
 from tracer import compile_scene, parse_scene, render_tile, triangle_backend
-from tracer.specialise import tile_kernel
+from tracer.specialise import rendering_variant, tile_kernel
 d = json.load(open(sys.argv[1]))
 d["render"].update(width=12, height=12, spp=2)
 sc = compile_scene(parse_scene(d))
 r = render_tile(sc, 0, 0, 12, 12, 0, 2)
-k = tile_kernel(sc.features)
+k = tile_kernel(rendering_variant(sc.features))  # the universal one in the test session
 print(json.dumps({"embree": sc.features.embree, "backend": triangle_backend(),
                   "hash": hashlib.sha256(r.state.sum_a.tobytes() + r.state.sum_b.tobytes()).hexdigest(),
                   "hits": sum(k.stats.cache_hits.values()), "misses": sum(k.stats.cache_misses.values())}))

@@ -5,15 +5,17 @@ compile split (every helper inlined at Numba IR level), which the split matched 
 rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma), which
 moved the last bits of every image on purpose. Triangles trace
 through the float64 BVH here (backend="bvh"), the backend those images were made with; Embree's
-renders of the same cases are compared to them too. The cases are chosen among feature sets
-other tests compile anyway (the rooms, cornell_quad): each distinct one is a compile, the
-suite's largest cost."""
+renders of the same cases are compared to them too. Each distinct feature set is a compile of
+its own (20-85 s): the default run compares the room's own variant, which the session compiles
+anyway, and renders every case on the universal kernel (test_universal_kernel); `-m slow`
+compares every case's own variant, through the BVH and through Embree."""
 import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from tests.helpers import render
+from tests.helpers import compiled_for_the_session, render
 from tracer import compile_scene, parse_scene
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -43,19 +45,37 @@ def test_the_cases_cover_every_feature():
 EMBREE_ONLY = {"cornell.json"}
 
 
-def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
+def _own_variants_render_the_stored_images(every: bool) -> int:
     from tracer import embree_available
     base = np.load(DATA / "kernel_variants_base.npz")
     cases = _cases()
     assert sorted(base.files) == sorted(cases)
+    checked = 0
     for name, d in cases.items():
         if name in EMBREE_ONLY and embree_available():
+            continue
+        if not every and not compiled_for_the_session(
+                compile_scene(parse_scene(d), backend="bvh").features):
             continue
         image = render(parse_scene(d), backend="bvh", variant="own").image()
         assert np.isfinite(image).all() and image.max() > 0.0, name
         assert np.array_equal(image, base[name]), name
+        checked += 1
+    return checked
 
 
+def test_the_rooms_own_variant_renders_its_stored_images():
+    """The own variant the session compiles anyway; every other feature set renders its stored
+    image on the universal kernel in the default run (test_universal_kernel)."""
+    assert _own_variants_render_the_stored_images(every=False) >= 1
+
+
+@pytest.mark.slow
+def test_every_feature_set_renders_the_bits_of_the_all_inlined_kernels():
+    assert _own_variants_render_the_stored_images(every=True) >= 7
+
+
+@pytest.mark.slow
 def test_triangles_through_embree_render_the_same_bits():
     """Embree names the triangle, float64 computes the hit on it: every case with triangles
     renders with Embree the bits the float64 BVH and linear loop rendered."""

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.helpers import render
+from tests.helpers import compiled_for_the_session, render
 from tracer import closest_hits, compile_scene, load_scene, parse_scene
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -112,7 +112,7 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
     assert 0.2 < np.mean(id_lin >= 0) < 1.0 and np.all(id_lin[:500] >= 0)
 
 
-def test_scenes_without_triangles_render_bit_identical_to_before():
+def _scenes_without_triangles_render_bit_identical_to_before(every: bool) -> int:
     """tests/data/no_triangles_base.npz was rendered by the commit before triangles (6bd3630)
     with the same settings, and the triangle work matched it bit for bit. The Sobol' work then
     moved next-event estimation's light sample onto one dimension pair, which changes Halton's
@@ -121,6 +121,7 @@ def test_scenes_without_triangles_render_bit_identical_to_before():
     It was rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma),
     which moved last bits on purpose."""
     base = np.load(DATA / "no_triangles_base.npz")
+    checked = 0
     for key in base.files:
         name, integrator = key.split(":")
         d = load_scene(name).model_dump(mode="json")
@@ -129,4 +130,19 @@ def test_scenes_without_triangles_render_bit_identical_to_before():
         d["render"].update(width=48, height=48, spp=8, integrator=integrator)
         compiled = compile_scene(parse_scene(d))
         assert not compiled.features.triangles and not compiled.features.bvh
+        if not every and not compiled_for_the_session(compiled.features):
+            continue  # on the universal kernel: test_universal_kernel
         assert np.array_equal(render(parse_scene(d), variant="own").image(), base[key]), key
+        checked += 1
+    return checked
+
+
+def test_scenes_without_triangles_render_bit_identical_to_before():
+    """The cases of the room's own variant (the one the session compiles); every case renders
+    its stored image on the universal kernel in the default run (test_universal_kernel)."""
+    assert _scenes_without_triangles_render_bit_identical_to_before(every=False) >= 1
+
+
+@pytest.mark.slow
+def test_scenes_without_triangles_render_bit_identical_to_before_on_their_own_variants():
+    assert _scenes_without_triangles_render_bit_identical_to_before(every=True) >= 4

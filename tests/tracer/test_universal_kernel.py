@@ -5,12 +5,15 @@ own kernel variant, so a job may render on it while its own compiles and move to
 Checked on every case of the stored images of test_kernel_variants and test_triangles (rendered
 by the scenes' own variants), through the float64 BVH and through Embree, and on every feature
 set of the example course (conductors, rough glass, both textures, the thin lens, the sky),
-against the scene's own variant. The course's feature sets are compiled by the batch tests
-anyway, so this file adds one compile to the suite: the universal kernel's.
+against the scene's own variant. The default run renders every scene of the suite on the
+universal kernel (tests/conftest.py), so the course's own variants, a compile each, are compared
+under `-m slow`; the default run mixes the kernels on the room, whose own variant the session
+compiles anyway.
 """
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tests.helpers import render
 from tests.tracer.test_kernel_variants import DATA, _cases
@@ -56,6 +59,7 @@ def _course_scenes() -> dict:
     return out
 
 
+@pytest.mark.slow
 def test_every_feature_set_of_the_course_against_its_own_variant():
     scenes = _course_scenes()
     tags = {f.tag() for f in scenes}
@@ -72,12 +76,14 @@ def test_every_feature_set_of_the_course_against_its_own_variant():
 
 def test_tiles_of_one_image_may_come_from_either_kernel():
     """Half the passes on one, half on the other: the bits of either alone (as a job that moves
-    to its own kernel mid-way renders)."""
-    scene = _course_scenes()
-    name, sc = next(v for f, v in scene.items() if f.environment)
+    to its own kernel mid-way renders). The room: lights chosen by power, next-event estimation
+    and Russian roulette, read at run time by the universal kernel."""
+    from tracer import DEFAULT_SCENE, Film, render_tile, tile_grid
+    d = load_scene(DEFAULT_SCENE).model_dump(mode="json")
+    d["render"].update(width=20, height=16, spp=4)
+    sc = parse_scene(d)
     whole = render(sc, passes=[2, 2], variant="own").image()
     compiled = compile_scene(sc)
-    from tracer import Film, render_tile, tile_grid
     film = Film(compiled.width, compiled.height)
     tiles = tile_grid(compiled.width, compiled.height, 8)
     for i, rect in enumerate(tiles):
@@ -88,4 +94,4 @@ def test_tiles_of_one_image_may_come_from_either_kernel():
         film.store(render_tile(compiled, rect.x0, rect.y0, rect.w, rect.h, 2, 2,
                                film.tile_state(rect),
                                variant=compiled.features if i % 2 else UNIVERSAL))
-    assert np.array_equal(film.image(), whole), name
+    assert np.array_equal(film.image(), whole)

@@ -62,6 +62,7 @@ def test_with_the_universal_kernel_on_disk_a_job_does_not_wait_for_its_own_compi
     from tracer.specialise import UNIVERSAL, kernel_features, mark_ready, rendering_variant
     monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))  # nothing compiled
     monkeypatch.setattr(specialise, "_warm", set())  # nor run in this process by other tests
+    monkeypatch.delenv(specialise.UNIVERSAL_FIRST_ENV, raising=False)  # a service's default
     scene = compile_scene(parse_scene(SCENES["planes_only"]))
     own = kernel_features(scene.features)
     assert rendering_variant(scene.features) == own  # no universal: its own, compiled on first use
@@ -74,3 +75,27 @@ def test_with_the_universal_kernel_on_disk_a_job_does_not_wait_for_its_own_compi
     finally:
         compiler.shutdown()  # abandoned mid-compile: nothing is left in the cache
     assert not kernel_ready(scene.features)
+
+
+def test_a_short_job_stays_on_the_universal_kernel_and_a_long_one_compiles_its_own(tmp_path,
+                                                                                 monkeypatch):
+    """own_min_samples (the service's PAINTFARM_OWN_KERNEL_MIN_SAMPLES): with the universal kernel
+    on disk, a job below it starts no compile; one at it starts its own. With
+    PAINTFARM_UNIVERSAL_FIRST, no job starts its own."""
+    from tracer import specialise
+    from tracer.specialise import UNIVERSAL, mark_ready
+    monkeypatch.setenv("PAINTFARM_CACHE_DIR", str(tmp_path / "kernels"))  # nothing compiled
+    monkeypatch.setattr(specialise, "_warm", set())
+    monkeypatch.delenv(specialise.UNIVERSAL_FIRST_ENV, raising=False)
+    scene = compile_scene(parse_scene(SCENES["planes_only"]))
+    mark_ready(UNIVERSAL)  # its marker only: nothing here renders
+    compiler = KernelCompiler(processes=1, own_min_samples=1000)
+    try:
+        assert compiler.renderable(scene, 999) == 0.0 and compiler.compiles_started == 0
+        monkeypatch.setenv(specialise.UNIVERSAL_FIRST_ENV, "1")
+        assert compiler.renderable(scene, 1000) == 0.0 and compiler.compiles_started == 0
+        monkeypatch.delenv(specialise.UNIVERSAL_FIRST_ENV)
+        assert compiler.renderable(scene, 1000) == 0.0 and compiler.compiles_started == 1
+        assert compiler.renderable(scene, None) == 0.0 and compiler.compiles_started == 1  # shared
+    finally:
+        compiler.shutdown()
