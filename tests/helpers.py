@@ -1,6 +1,7 @@
 """Shared helpers for the tests: scenes built in code and single-process renders."""
 from __future__ import annotations
 
+import functools
 import io
 import stat
 import zipfile
@@ -126,12 +127,17 @@ def zip_bytes(entries: dict, symlinks=()) -> bytes:
     return buf.getvalue()
 
 
+@functools.lru_cache(maxsize=1)
+def _room_variant():
+    from tracer import DEFAULT_SCENE, compile_scene, load_scene
+    from tracer.specialise import kernel_features
+    return kernel_features(compile_scene(load_scene(DEFAULT_SCENE)).features)
+
+
 def compiled_for_the_session(features) -> bool:
     """Is this the variant of the room (the default scene), the one own variant the test
     session compiles (tests/prewarm.py)? The default run renders own variants of these only;
     every other feature set's own variant is compared under `-m slow`, and the default run
     renders those scenes on the universal kernel, the same bits."""
-    from tracer import DEFAULT_SCENE, compile_scene, load_scene
     from tracer.specialise import kernel_features
-    room = compile_scene(load_scene(DEFAULT_SCENE)).features
-    return kernel_features(features) == kernel_features(room)
+    return kernel_features(features) == _room_variant()

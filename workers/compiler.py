@@ -30,7 +30,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from . import lifeline
 from tracer import CompiledScene, Features, warm_up
-from tracer.specialise import (UNIVERSAL, compiling_now, kernel_features, kernel_ready,
+from tracer.specialise import (UNIVERSAL, kernel_features, kernel_ready, rendering_variant,
                                universal_first)
 
 
@@ -97,16 +97,12 @@ class KernelCompiler:
         - with specialise.universal_first(): the universal one, once it is compiled (or its own,
           where a process is compiling that already);
         - else its own, once it is compiled."""
-        own = kernel_features(scene.features)
-        if kernel_ready(own):
-            return self.ensure(scene).result()  # 0.0: nothing to compile
-        if kernel_ready(UNIVERSAL):
-            if not universal_first() and (samples is None or samples >= self._own_min_samples):
-                self.ensure(scene)
-            return 0.0
-        if universal_first() and not compiling_now(own):
-            return self.ensure(scene, UNIVERSAL).result()
-        return self.ensure(scene).result()
+        variant = rendering_variant(scene.features)
+        waited = self.ensure(scene, variant).result()  # at once where it is on disk
+        if variant == UNIVERSAL and not universal_first() and (
+                samples is None or samples >= self._own_min_samples):
+            self.ensure(scene)  # the scene's own, in the background
+        return waited
 
     def busy(self) -> bool:
         """Is any compile running or waiting?"""

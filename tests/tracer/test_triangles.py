@@ -112,27 +112,35 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
     assert 0.2 < np.mean(id_lin >= 0) < 1.0 and np.all(id_lin[:500] >= 0)
 
 
-def _scenes_without_triangles_render_bit_identical_to_before(every: bool) -> int:
-    """tests/data/no_triangles_base.npz was rendered by the commit before triangles (6bd3630)
-    with the same settings, and the triangle work matched it bit for bit. The Sobol' work then
-    moved next-event estimation's light sample onto one dimension pair, which changes Halton's
-    NEE images by design: the file was rendered again right after that merge (halton, whose
-    default it was at 6bd3630), so it keeps guarding sphere scenes against unintended change.
-    It was rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma),
-    which moved last bits on purpose."""
+def no_triangles_cases():
+    """(key, scene dict, stored image) of each case of tests/data/no_triangles_base.npz, the
+    scene set up as it was rendered.
+
+    The file was rendered by the commit before triangles (6bd3630) with the same settings, and
+    the triangle work matched it bit for bit. The Sobol' work then moved next-event estimation's
+    light sample onto one dimension pair, which changes Halton's NEE images by design: the file
+    was rendered again right after that merge (halton, whose default it was at 6bd3630), so it
+    keeps guarding sphere scenes against unintended change. It was rendered again when the
+    kernels' fused multiply-adds became explicit (kernels.vec.fma), which moved last bits on
+    purpose."""
     base = np.load(DATA / "no_triangles_base.npz")
-    checked = 0
     for key in base.files:
         name, integrator = key.split(":")
         d = load_scene(name).model_dump(mode="json")
         if load_scene(name).render.sampler.value == "sobol":
             d["render"]["sampler"] = "halton"  # the scene left it to the default of 6bd3630
         d["render"].update(width=48, height=48, spp=8, integrator=integrator)
+        yield key, d, base[key]
+
+
+def _scenes_without_triangles_render_bit_identical_to_before(every: bool) -> int:
+    checked = 0
+    for key, d, expected in no_triangles_cases():
         compiled = compile_scene(parse_scene(d))
         assert not compiled.features.triangles and not compiled.features.bvh
         if not every and not compiled_for_the_session(compiled.features):
             continue  # on the universal kernel: test_universal_kernel
-        assert np.array_equal(render(parse_scene(d), variant="own").image(), base[key]), key
+        assert np.array_equal(render(parse_scene(d), variant="own").image(), expected), key
         checked += 1
     return checked
 

@@ -17,6 +17,7 @@ import pytest
 
 from tests.helpers import render
 from tests.tracer.test_kernel_variants import DATA, _cases
+from tests.tracer.test_triangles import no_triangles_cases
 from tracer import SceneError, compile_scene, embree_available, load_scene, parse_scene
 from tracer.specialise import UNIVERSAL, kernel_features
 
@@ -34,14 +35,8 @@ def test_the_stored_images_of_every_feature_set():
 
 
 def test_the_stored_images_of_the_scenes_without_triangles():
-    base = np.load(DATA / "no_triangles_base.npz")
-    for key in base.files:
-        name, integrator = key.split(":")
-        d = load_scene(name).model_dump(mode="json")
-        if load_scene(name).render.sampler.value == "sobol":
-            d["render"]["sampler"] = "halton"  # as test_triangles renders them (it says why)
-        d["render"].update(width=48, height=48, spp=8, integrator=integrator)
-        assert np.array_equal(render(parse_scene(d), variant=UNIVERSAL).image(), base[key]), key
+    for key, d, expected in no_triangles_cases():
+        assert np.array_equal(render(parse_scene(d), variant=UNIVERSAL).image(), expected), key
 
 
 def _course_scenes() -> dict:
