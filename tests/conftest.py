@@ -82,6 +82,30 @@ def pytest_sessionstart(session):
                                 start_new_session=True)
 
 
+#: Test files that go first. pytest-xdist hands each test process whole files (--dist loadfile),
+#: the files with the most tests first; the schemathesis runs are the longest file (a minute of
+#: work, three tests), so after the others they were the run's last minute on one process while
+#: the other had finished. First, they also need no kernel (their jobs stay queued) while the
+#: universal kernel compiles.
+FIRST_FILES = ("tests/service/test_schemathesis.py",)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The order in which pytest-xdist hands out the files (--no-loadscope-reorder in
+    pyproject.toml: this order, not its own): FIRST_FILES, then the files with the most tests
+    first, as its own order would have them."""
+    count: dict[str, int] = {}
+    for item in items:
+        path = item.nodeid.split("::")[0]
+        count[path] = count.get(path, 0) + 1
+
+    def rank(item):
+        path = item.nodeid.split("::")[0]
+        first = FIRST_FILES.index(path) if path in FIRST_FILES else len(FIRST_FILES)
+        return first, -count[path]
+    items.sort(key=rank)  # stable: a file's tests keep their order
+
+
 def _stop_prewarm() -> None:
     """A session shorter than the compiles (one test file, say) stops them: the kernel half
     compiled leaves nothing in the disk cache."""

@@ -228,6 +228,14 @@ def universal_first() -> bool:
     return os.environ.get(UNIVERSAL_FIRST_ENV, "") == "1"
 
 
+def checking_variant(features):
+    """The variant whose ray-casting entry points (closest_hits, shadow_rays: the geometry's
+    checks and tools) serve a scene: the universal one where universal_first() says so (one
+    compile of each entry point for every feature set, the same answers: the universal variant
+    computes what the scene's own does), else the scene's own."""
+    return UNIVERSAL if universal_first() else kernel_features(features)
+
+
 def rendering_variant(features):
     """The variant that renders a scene's next samples: its own once this process has run it or
     some process has compiled it; until then the universal one, where that is compiled; else its

@@ -118,8 +118,12 @@ def make_server(tmp_path):
         s.stop()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def server(tmp_path_factory):
+    """One default server per test process, shared by every file that asks for `server` (a
+    start costs 2-3 s of CPU, most of it imports); a test that needs its own settings, state or
+    a server to kill makes one with make_server. Tests on it find other tests' jobs and
+    batches there, as users of one service find each other's."""
     s = Server(tmp_path_factory.mktemp("svc") / "data").start()
     yield s
     s.stop()

@@ -245,6 +245,15 @@ def test_service_batch_json_bad_options_and_cancel(server):
         assert empty.status_code == 422 and empty.json()["detail"][0]["field"] == "submissions"
         no_file = c.post("/batches", data={"spp": "4"}, files={"other": ("x", b"x")})
         assert no_file.status_code == 422
+        # What Starlette's form parser refuses is answered as this route's errors, not its 400.
+        many = c.post("/batches", data={f"f{i}": "{}" for i in range(40)},
+                      files={"file": ("c.zip", b"x")})
+        assert many.status_code == 422 and "too many form fields" in many.text, many.text
+        two = c.post("/batches", files=[("file", ("a.zip", b"x")), ("file", ("b.zip", b"y"))])
+        assert two.status_code == 422 and two.json()["detail"][0]["field"] == "file", two.text
+        big = c.post("/batches", data={"assignment": "x" * (2 << 20)},
+                     files={"file": ("c.zip", b"x")})
+        assert big.status_code == 413 and big.json()["detail"][0]["field"] == "body", big.text
         subs = [{"student": f"s{i}", "scene": room(64, 64, spp=2000)} for i in range(3)]
         subs.append({"student": "../../etc", "scene": room()})
         subs.append({"student": "bad", "scene": {"objects": [{"type": "cube"}]}})

@@ -52,8 +52,11 @@ def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
     """Both modes: tokens off (the loopback default) declares no security and needs none; tokens
     on declares it on every route and ignored_auth checks that each route enforces it."""
     server = make_server(workers=1, env={"PAINTFARM_MAX_RUNNING_JOBS": "0"})
-    auth, config = [], []
+    auth, config, har = [], [], []
     if tokens == "on":
+        # The HAR of the run with tokens (1,000 requests; the other run's 6,400 cost a sixth
+        # of its time to record): the bodies POST /jobs declares are the same in both modes.
+        har = ["--report", "har", "--report-har-path", str(tmp_path / "run.har")]
         staff = token(server.data_dir, "add", "fuzz", "--role", "staff")
         auth = ["-H", f"Authorization: Bearer {staff}"]
         (tmp_path / "schemathesis.toml").write_text(TOKENS_ON_CONFIG)
@@ -62,12 +65,13 @@ def test_schemathesis_finds_no_contract_failures(make_server, tmp_path, tokens):
         [str(SCHEMATHESIS), *config, "run", f"{server.url}/openapi.json", "--checks", "all",
          "--exclude-checks", ",".join(NOT_APPLIED), "--exclude-path", "/jobs/{job_id}/events", "--exclude-path", "/events",
          *auth, "-n", str(EXAMPLES), "--seed", str(SEED),
-         "-w", "1", "--request-timeout", "30", "--no-color",
-         "--report", "har", "--report-har-path", str(tmp_path / "run.har")],
+         "-w", "1", "--request-timeout", "30", "--no-color", *har],
         capture_output=True, text=True, timeout=400, cwd=tmp_path)  # its .schemathesis cache
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-6000:]
     assert " passed" in out and "failed" not in out.split("SUMMARY")[-1], out[-3000:]
+    if not har:
+        return
     # Both bodies of POST /jobs were sent, and each was accepted at least once: JSON and
     # multipart (a scene with its files; the accepted one is the schema's example).
     sent = [(e["request"], e["response"]["status"])

@@ -19,7 +19,7 @@ from tracer import closest_hits, compile_scene, parse_scene, render_tile
 from tracer import constants as C
 from tracer import embree
 from tracer.embree import attach
-from tracer.specialise import kernel_module
+from tracer.specialise import checking_variant, kernel_module
 
 pytestmark = pytest.mark.skipif(not embree.available(), reason=embree.describe())
 
@@ -219,7 +219,7 @@ def test_meshes_float32_cannot_resolve_stay_on_the_bvh():
 def shadow_rays(scene, origins, directions, leaving, targets):
     n = len(origins)
     visible, closest = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64)
-    kernel_module(scene.features).shadow_rays(attach(scene), origins, directions, leaving,
+    kernel_module(checking_variant(scene.features)).shadow_rays(attach(scene), origins, directions, leaving,
                                               np.zeros(n, dtype=np.bool_), targets, visible, closest)
     return visible, closest
 

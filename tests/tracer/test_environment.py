@@ -104,13 +104,17 @@ def test_sampling_density_matches_its_pdf_chi_square(shape):
     n = 60_000
     u = rng.random((n, 2))
     nb_phi, nb_cos = 12, 8
+    dirs, pdfs, again = np.empty((n, 3)), np.empty(n), np.empty(n)
+    for k in range(n):  # the kernels' own functions, one sample at a time as a path takes them
+        d, pdfs[k] = env_sample(frame, row_cdf, row_cos, col_cdf, cell_pdf, u[k, 0], u[k, 1])
+        dirs[k] = d
+        again[k] = env_pdf(frame, tex, col_cdf, cell_pdf, d[0], d[1], d[2])
+    np.testing.assert_allclose(again, pdfs, rtol=1e-9)
+    x, y, z = (dirs @ rotation((10, 20, 30))).T  # R^T d: into the map's frame
+    phi = np.arctan2(x, -z) % (2 * math.pi)
     counts = np.zeros((nb_cos, nb_phi))
-    for k in range(n):
-        d, pdf = env_sample(frame, row_cdf, row_cos, col_cdf, cell_pdf, u[k, 0], u[k, 1])
-        assert env_pdf(frame, tex, col_cdf, cell_pdf, *d) == pytest.approx(pdf, rel=1e-9)
-        x, y, z = np.array(d) @ rotation((10, 20, 30))  # R^T d: into the map's frame
-        phi = math.atan2(x, -z) % (2 * math.pi)
-        counts[min(int((1 - y) / 2 * nb_cos), nb_cos - 1), min(int(phi / (2 * math.pi) * nb_phi), nb_phi - 1)] += 1
+    np.add.at(counts, (np.minimum(((1 - y) / 2 * nb_cos).astype(int), nb_cos - 1),
+                       np.minimum((phi / (2 * math.pi) * nb_phi).astype(int), nb_phi - 1)), 1)
     # Expected: the density integrated exactly over each bin. In the map's frame it is constant
     # on each cell, a rectangle in (phi, cos theta) (solid angle = dphi dcos): sum the overlaps.
     def overlap(a0, a1, b0, b1):

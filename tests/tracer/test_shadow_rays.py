@@ -9,7 +9,7 @@ import pytest
 
 from tracer import compile_scene, load_scene, parse_scene
 from tracer.embree import attach
-from tracer.specialise import kernel_module
+from tracer.specialise import checking_variant, kernel_module
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -48,7 +48,7 @@ def test_light_visible_is_closest_hit_is_target(name):
     inward = rng.random(n) < 0.5
     visible = np.empty(n, dtype=np.bool_)
     closest = np.empty(n, dtype=np.int64)
-    kernel_module(scene.features).shadow_rays(g, origins, directions, leaving, inward, targets,
+    kernel_module(checking_variant(scene.features)).shadow_rays(g, origins, directions, leaving, inward, targets,
                                               visible, closest)
     np.testing.assert_array_equal(visible, closest == targets)
     assert 0.05 < visible.mean() < 0.95  # both answers are tested

@@ -14,6 +14,7 @@ from typing import Any
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.auth.tokens import Caller
 from service.api.deps import BatchesDep, PageDep, get_caller
@@ -194,8 +195,26 @@ def _with_assignment(options: BatchOptions, assignment: Assignment | None):
     return options.with_assignment(assignment), reference_scene
 
 
+async def _read_form(request: Request):
+    """The upload's form, or a 422/413 naming the field and the rule where Starlette's parser
+    refuses it (its own answer, a 400, is not this route's contract)."""
+    try:
+        return await request.form(max_files=1, max_fields=len(FORM_OPTIONS) + 1)
+    except StarletteHTTPException as err:
+        text = str(err.detail)
+        if text.startswith("Too many files"):
+            raise ApiError(422, "file: one file field only, the zip of submissions") from None
+        if text.startswith("Too many fields"):
+            raise ApiError(422, "body: too many form fields (expected file, assignment and the "
+                                f"options {', '.join(FORM_OPTIONS)})") from None
+        if text.startswith("Part exceeded") or text.startswith("Field exceeded"):
+            raise ApiError(413, f"body: a form field is larger than {text.split()[-1].rstrip('.')} "
+                                "(the submissions go in the zip)") from None
+        raise ApiError(422, f"body: not a readable multipart form ({text})") from None
+
+
 async def _create_from_upload(request: Request, manager: BatchManager, caller: Caller) -> Batch:
-    form = await request.form(max_files=1, max_fields=len(FORM_OPTIONS) + 1)
+    form = await _read_form(request)
     try:
         unknown = [k for k in form.keys() if k != "file" and k not in FORM_OPTIONS]
         if unknown:
