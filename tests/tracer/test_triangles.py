@@ -1,6 +1,7 @@
 """Ray/triangle intersection: watertight at shared edges and vertices, the BVH finds exactly
 what the linear loop finds, and scenes without triangles render as before, bit for bit. These are
 the float64 backend's (compiled with backend="bvh"; Embree's are tests/tracer/test_embree.py)."""
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ import trimesh
 
 from tests.helpers import compiled_for_the_session, render
 from tracer import closest_hits, compile_scene, load_scene, parse_scene
+from tracer.bvh import LEAF
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 WHITE = {"type": "diffuse", "albedo": 0.5}
@@ -110,6 +112,14 @@ def test_bvh_and_linear_loop_find_the_identical_closest_hit():
     assert np.array_equal(id_bvh, id_lin)
     assert np.array_equal(t_bvh, t_lin)
     assert 0.2 < np.mean(id_lin >= 0) < 1.0 and np.all(id_lin[:500] >= 0)
+    # They are two paths, whichever variant casts the rays: with the BVH's root made an empty
+    # leaf behind its back, bvh=True finds the plane alone, bvh=False every hit as before.
+    nodes = scene.geometry[13].copy()
+    nodes[0] = (0, 0, LEAF)
+    broken = dataclasses.replace(scene, geometry=scene.geometry[:13] + (nodes,) + scene.geometry[14:])
+    _, id_broken = closest_hits(broken, origins, directions, bvh=True)
+    _, id_loop = closest_hits(broken, origins, directions, bvh=False)
+    assert np.array_equal(id_loop, id_lin) and not np.array_equal(id_broken, id_lin)
 
 
 def no_triangles_cases():
