@@ -14,7 +14,6 @@ from typing import Any
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
-from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.auth.tokens import Caller
 from service.api.deps import BatchesDep, PageDep, get_caller
@@ -23,6 +22,7 @@ from service.course.batches import Batch, BatchManager, BatchNotFound, BatchOpti
 from tracer import SceneError, parse_scene
 from service.errors import ApiError, error_responses, validation_lines
 from service.jobs.manager import JobConflict
+from service.api.forms import read_form
 from service.api.media import CSVResponse, JSONBytes, PNGResponse
 from service.api.pagination import PAGE_HEADERS
 from service.course.report import SubmissionRow, counts
@@ -195,22 +195,20 @@ def _with_assignment(options: BatchOptions, assignment: Assignment | None):
     return options.with_assignment(assignment), reference_scene
 
 
+#: The largest form field of an upload but the zip (Starlette's default): the options and the
+#: assignment's JSON; the submissions go in the zip.
+FORM_FIELD_MAX_BYTES = 1 << 20
+
+
 async def _read_form(request: Request):
-    """The upload's form, or a 422/413 naming the field and the rule where Starlette's parser
-    refuses it (its own answer, a 400, is not this route's contract)."""
-    try:
-        return await request.form(max_files=1, max_fields=len(FORM_OPTIONS) + 1)
-    except StarletteHTTPException as err:
-        text = str(err.detail)
-        if text.startswith("Too many files"):
-            raise ApiError(422, "file: one file field only, the zip of submissions") from None
-        if text.startswith("Too many fields"):
-            raise ApiError(422, "body: too many form fields (expected file, assignment and the "
-                                f"options {', '.join(FORM_OPTIONS)})") from None
-        if text.startswith("Part exceeded") or text.startswith("Field exceeded"):
-            raise ApiError(413, f"body: a form field is larger than {text.split()[-1].rstrip('.')} "
-                                "(the submissions go in the zip)") from None
-        raise ApiError(422, f"body: not a readable multipart form ({text})") from None
+    return await read_form(
+        request, max_files=1, max_fields=len(FORM_OPTIONS) + 1,
+        max_part_size=FORM_FIELD_MAX_BYTES,
+        too_many_files="file: one file field only, the zip of submissions",
+        too_many_fields="body: too many form fields (expected file, assignment and the options "
+                        f"{', '.join(FORM_OPTIONS)})",
+        too_large=f"body: a form field is larger than {FORM_FIELD_MAX_BYTES} bytes (the "
+                  "submissions go in the zip)")
 
 
 async def _create_from_upload(request: Request, manager: BatchManager, caller: Caller) -> Batch:

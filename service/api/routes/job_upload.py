@@ -20,12 +20,12 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.routing import APIRoute
 from pydantic import ValidationError
 from starlette.datastructures import UploadFile
-from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from tracer import SceneError
 
 from service.api.deps import CallerDep, Manager, SettingsDep, get_caller
+from service.api.forms import read_form
 from service.api.routes.jobs import admit
 from service.api.scene_schema import parse_request_scene
 from service.api.schemas import JobOptions
@@ -64,24 +64,17 @@ router = APIRouter(prefix="/jobs", tags=["jobs"], dependencies=[Depends(get_call
 
 
 async def _read_form(request: Request, settings):
-    try:
-        # One more file than the cap, so that too many files get our error, which names the
-        # setting; the scene field may be as large as a JSON body.
-        return await request.form(max_files=settings.job_max_files + 2,
-                                  max_fields=len(FORM_OPTIONS) + len(FILE_FIELDS),
-                                  max_part_size=settings.max_body_bytes)
-    except StarletteHTTPException as err:  # Starlette's 400 for a form it will not parse
-        text = str(err.detail)
-        if text.startswith("Too many files"):
-            raise ApiError(422, f"files: more than {settings.job_max_files} files (setting "
-                                f"PAINTFARM_JOB_MAX_FILES)") from None
-        if text.startswith("Too many fields"):
-            raise ApiError(422, "body: too many form fields (expected scene, files or archive, "
-                                f"and the options {', '.join(FORM_OPTIONS)})") from None
-        if text.startswith("Part exceeded") or text.startswith("Field exceeded"):
-            raise ApiError(413, f"scene: larger than {settings.max_body_bytes} bytes (setting "
-                                "PAINTFARM_MAX_BODY_BYTES)") from None
-        raise ApiError(422, f"body: not a readable multipart form ({text})") from None
+    # One more file than the cap, so that too many files get our error, which names the
+    # setting; the scene field may be as large as a JSON body.
+    return await read_form(
+        request, max_files=settings.job_max_files + 2,
+        max_fields=len(FORM_OPTIONS) + len(FILE_FIELDS), max_part_size=settings.max_body_bytes,
+        too_many_files=f"files: more than {settings.job_max_files} files (setting "
+                       "PAINTFARM_JOB_MAX_FILES)",
+        too_many_fields="body: too many form fields (expected scene, files or archive, and the "
+                        f"options {', '.join(FORM_OPTIONS)})",
+        too_large=f"scene: larger than {settings.max_body_bytes} bytes (setting "
+                  "PAINTFARM_MAX_BODY_BYTES)")
 
 
 @router.post("", status_code=202, include_in_schema=False)
