@@ -14,6 +14,7 @@ The example scenes are paintfarm's built-in scenes (tracer/scenes) and any given
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -66,15 +67,29 @@ def example_scenes(extra: list[Path] = ()) -> dict[str, dict]:
     return out
 
 
+def _keys(scenes: dict[str, dict]) -> list[tuple[str, str, str]]:
+    """(who, exact key, near key) of each scene."""
+    return [(who, _key(canonical(scene)), near_key(scene)) for who, scene in scenes.items()]
+
+
+@functools.lru_cache(maxsize=1)
+def _builtin_keys() -> tuple[tuple[str, str, str], ...]:
+    """The built-in scenes' keys, once per process: they ship with the package, and a batch's
+    report (these hints with it) is written again after every submission that finishes, and
+    reading and validating every built-in scene cost each write 0.3-0.7 s of CPU."""
+    return tuple(_keys(example_scenes()))
+
+
 def find(scenes: dict[str, dict], images: dict[str, np.ndarray | None],
          examples: dict[str, dict] | None = None) -> dict[str, list[str]]:
-    """Per student, the hints about them (student -> lines)."""
+    """Per student, the hints about them (student -> lines). examples: the example scenes
+    (name -> scene; default: the built-in ones)."""
     hints: dict[str, list[str]] = {s: [] for s in set(scenes) | set(images)}
-    examples = examples if examples is not None else example_scenes()
+    example_keys = _builtin_keys() if examples is None else _keys(examples)
     exact, near = {}, {}
-    for who, scene in [*examples.items(), *scenes.items()]:
-        exact.setdefault(_key(canonical(scene)), []).append(who)
-        near.setdefault(near_key(scene), []).append(who)
+    for who, exact_key, near_key_ in [*example_keys, *_keys(scenes)]:
+        exact.setdefault(exact_key, []).append(who)
+        near.setdefault(near_key_, []).append(who)
     for groups, what in ((exact, "the same scene as"), (near, "a near copy of")):
         for members in groups.values():
             students = [m for m in members if m in scenes]
