@@ -40,9 +40,13 @@ import numba
 from numba import njit
 
 from ..cache import cache_dir
-from . import inlining
+from . import inlining, liveness, ssa
 
-inlining.install()  # before any kernel compiles: the same code, far less time copying IR
+# Before any kernel compiles, Numba's IR passes made cheaper on the kernels' large inlined
+# bodies; each computes what Numba's own does (its module says how that is checked).
+inlining.install()  # the inliner: far less time copying IR
+ssa.install()  # SSA reconstruction: only the blocks that mention each variable
+liveness.install()  # live variables: bit sets instead of sets of names
 
 # Every kernel's cache lives in the folder of this exact kernel source version (tracer.cache).
 numba.config.CACHE_DIR = str(cache_dir())
