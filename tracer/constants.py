@@ -61,6 +61,9 @@ DEFAULT_MAX_DEPTH = 10_000
 
 
 # --- Film ---------------------------------------------------------------------------------------
+#: Columns of a path log row (tracer.replay): depth, object id, t, hit point (3), material
+#: kind, throughput before scattering (3), radiance so far (3).
+PATH_LOG_FIELDS = 13
 #: How many invalid (NaN, Inf, negative) samples each tile records for replay.
 INVALID_RECORDS_PER_TILE = 8
 

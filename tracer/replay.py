@@ -6,11 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import constants as C
 from .compile import CompiledScene
 from .embree import attach
-from .specialise import kernel_module
+from .kernels import codes
+from .specialise import first_run, rendering_variant, tile_kernel
 
-MATERIAL_NAMES = {0: "diffuse", 1: "mirror", 2: "glass"}
+MATERIAL_NAMES = {codes.MAT_DIFFUSE: "diffuse", codes.MAT_MIRROR: "mirror",
+                  codes.MAT_GLASS: "glass", codes.MAT_CONDUCTOR: "conductor",
+                  codes.MAT_ROUGH_GLASS: "rough glass"}
 
 
 @dataclass
@@ -50,10 +54,18 @@ def replay(scene: CompiledScene, x: int, y: int, sample: int, max_vertices: int 
         raise ValueError(f"pixel ({x}, {y}) lies outside the {scene.width}x{scene.height} image")
     if sample < 0:
         raise ValueError("sample: must be >= 0")
-    module = kernel_module(scene.features)
-    log = np.full((max_vertices, module.LOG_FIELDS), np.nan)
-    value, rays = module.replay_sample(scene.fparams, scene.iparams, attach(scene),
-                                       scene.materials, x, y, sample, log)
+    # The tile kernel itself on a 1x1 tile and one sample, its path written to the log: the
+    # sample is computed as rendering computed it (the same bits on every variant).
+    variant = rendering_variant(scene.features)
+    log = np.full((max_vertices, C.PATH_LOG_FIELDS), np.nan)
+    last = np.empty(3)
+    sums = np.zeros((3, 1, 1, 3))  # sum_a, sum_b, sum_sq of the 1x1 tile, not read
+    with first_run(variant):
+        rays, _ = tile_kernel(variant)(
+            scene.fparams, scene.iparams, attach(scene), scene.materials, x, y, 1, 1, sample, 1,
+            sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
+            np.zeros((1, 3), dtype=np.int64), log, last)
+    value = last
     vertices = [Vertex(int(row[0]), int(row[1]), float(row[2]), tuple(row[3:6]),
                        MATERIAL_NAMES.get(int(row[6]), "?"), tuple(row[7:10]), tuple(row[10:13]))
                 for row in log if not np.isnan(row[0])]

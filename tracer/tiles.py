@@ -94,6 +94,12 @@ class TileResult:
     ray_cost: np.ndarray | None = None
 
 
+def no_path_log() -> tuple[np.ndarray, np.ndarray]:
+    """The tile kernel's path log and last radiance when it renders: a log of no rows (nothing
+    written) and a scratch triple (tracer.replay passes real ones)."""
+    return np.empty((0, C.PATH_LOG_FIELDS)), np.empty(3)
+
+
 #: Variants this process has called once (render_tile's warm call).
 _kernel_ran: set = set()
 
@@ -139,7 +145,7 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         with first_run(variant):
             kernel(scene.fparams, scene.iparams, geometry, scene.materials, x0, y0, 1, 1, 0, 1,
                    scratch.sum_a, scratch.sum_b, scratch.sum_sq, scratch.count,
-                   np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64))
+                   np.zeros((C.INVALID_RECORDS_PER_TILE, 3), dtype=np.int64), *no_path_log())
         _kernel_ran.add(variant)
     t0, cpu0 = time.perf_counter(), time.thread_time()
     for r, s, n in parts:
@@ -151,7 +157,8 @@ def render_tile(scene: CompiledScene, x0: int, y0: int, w: int, h: int, sample_s
         with first_run(variant):
             part_rays, part_invalid = kernel(scene.fparams, scene.iparams, geometry,
                                              scene.materials, r.x0, r.y0, r.w, r.h, s, n,
-                                             sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records)
+                                             sub.sum_a, sub.sum_b, sub.sum_sq, sub.count, records,
+                                             *no_path_log())
         if sub is not state:
             state.sum_a[ys, xs], state.sum_b[ys, xs] = sub.sum_a, sub.sum_b
             state.sum_sq[ys, xs], state.count[ys, xs] = sub.sum_sq, sub.count

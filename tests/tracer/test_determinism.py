@@ -52,8 +52,9 @@ def test_worker_count_does_not_change_a_bit():
 
 
 def test_replay_gives_the_tile_kernels_sample():
-    """replay_sample traces the same path as render_tile_kernel: each sample's radiance and
-    rays, bit for bit, over pixels and samples of both halves (even to sum_a, odd to sum_b)."""
+    """A replay (the tile kernel on one pixel and one sample, with a path log) traces the same
+    path as rendering the tile: each sample's radiance and rays, bit for bit, over pixels and
+    samples of both halves (even to sum_a, odd to sum_b)."""
     sc = compile_scene(_room("sobol", w=12, h=9))
     for x, y in [(0, 0), (5, 4), (11, 8)]:
         for s in range(3):

@@ -96,9 +96,7 @@ def traced_by(geometry):
     if RUNTIME_FEATURES:
         return geometry[13].shape[0] > 0, geometry[16].shape[0] > 0
     return True, True
-#: Columns of a path log row: depth, object id, t, hit point (3), material kind, throughput
-#: before scattering (3), radiance so far (3).
-LOG_FIELDS = 13
+LOG_FIELDS = C.PATH_LOG_FIELDS
 
 
 @kernel
@@ -384,7 +382,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 
     log: (n, LOG_FIELDS) array; the first n vertices of each path are written to it (for replay
     of a single sample); an empty one when rendering. last[:3]: the radiance of the last sample,
-    valid or not (replay_sample's answer).
+    valid or not (a replay's answer).
 
     The pixel and sample loops share this body with the path loop on purpose: Numba increments
     and decrements the reference count of every array an inlined helper receives, on each call.
@@ -633,28 +631,16 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 
 @kernel
 def render_tile_kernel(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start,
-                       sample_count, sum_a, sum_b, sum_sq, count, records):
-    """trace_tile without a path log. Returns (rays traced, invalid samples)."""
+                       sample_count, sum_a, sum_b, sum_sq, count, records, log, last):
+    """trace_tile on the geometry with its traversal stack. Returns (rays traced, invalid
+    samples). Rendering passes an empty log; a replay (tracer.replay) passes a 1x1 tile, one
+    sample and a log to write its path to, so a sample is replayed by the very kernel that
+    rendered it, with no second compile of the path loop."""
     traced = with_stack(geometry)
     out = trace_tile(fparams, iparams, borrowed(traced), borrowed(materials), x0, y0, w, h,
-                     sample_start, sample_count, sum_a, sum_b, sum_sq, count, records,
-                     np.empty((0, LOG_FIELDS)), np.empty(3))
+                     sample_start, sample_count, sum_a, sum_b, sum_sq, count, records, log, last)
     keep_alive(traced)
     return out
-
-
-@kernel
-def replay_sample(fparams, iparams, geometry, materials, px, py, s, log):
-    """Sample s of pixel (px, py) exactly as render_tile_kernel computes it (the same trace_tile,
-    on a 1x1 tile and one sample), with its path written to log. Returns (radiance, rays)."""
-    sums = np.zeros((3, 1, 1, 3))  # sum_a, sum_b, sum_sq of the 1x1 tile, not read
-    last = np.empty(3)
-    traced = with_stack(geometry)
-    rays, _ = trace_tile(fparams, iparams, borrowed(traced), borrowed(materials), px, py, 1, 1,
-                         s, 1, sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
-                         np.empty((1, 3), dtype=np.int64), log, last)
-    keep_alive(traced)
-    return (last[0], last[1], last[2]), rays
 
 
 @kernel
