@@ -11,6 +11,7 @@ from .compile import CompiledScene
 from .embree import attach
 from .kernels import codes
 from .specialise import first_run, rendering_variant, tile_kernel
+from .tiles import TileState
 
 MATERIAL_NAMES = {codes.MAT_DIFFUSE: "diffuse", codes.MAT_MIRROR: "mirror",
                   codes.MAT_GLASS: "glass", codes.MAT_CONDUCTOR: "conductor",
@@ -59,14 +60,13 @@ def replay(scene: CompiledScene, x: int, y: int, sample: int, max_vertices: int 
     variant = rendering_variant(scene.features)
     log = np.full((max_vertices, C.PATH_LOG_FIELDS), np.nan)
     last = np.empty(3)
-    sums = np.zeros((3, 1, 1, 3))  # sum_a, sum_b, sum_sq of the 1x1 tile, not read
+    sums = TileState.empty(1, 1)  # the 1x1 tile's sums, not read
     with first_run(variant):
         rays, _ = tile_kernel(variant)(
             scene.fparams, scene.iparams, attach(scene), scene.materials, x, y, 1, 1, sample, 1,
-            sums[0], sums[1], sums[2], np.zeros((1, 1), dtype=np.int64),
-            np.zeros((1, 3), dtype=np.int64), log, last)
-    value = last
+            sums.sum_a, sums.sum_b, sums.sum_sq, sums.count, np.zeros((1, 3), dtype=np.int64),
+            log, last)
     vertices = [Vertex(int(row[0]), int(row[1]), float(row[2]), tuple(row[3:6]),
                        MATERIAL_NAMES.get(int(row[6]), "?"), tuple(row[7:10]), tuple(row[10:13]))
                 for row in log if not np.isnan(row[0])]
-    return Replay((x, y), sample, tuple(float(v) for v in value), int(rays), vertices)
+    return Replay((x, y), sample, tuple(float(v) for v in last), int(rays), vertices)

@@ -11,11 +11,13 @@ inlined is large in both: in the universal kernel's compile it was 11.8 s of 66 
 A block that never mentions the variable comes out of both rewrites unchanged (the handlers
 only touch an assignment to it and a statement that uses it). The patch rewrites only the
 blocks that mention it, in the same order, and keeps the others; where the algorithm places a
-phi node in a kept block, that block is copied first (the input IR is never changed, as
-before). Which blocks mention a variable is read once per function: rewriting one variable
+phi node in a kept block, that block is copied first, so no input block gains a phi node (what
+Numba's rewrite changes in its input, the argument lists its statement copies share, changes
+here too). Which blocks mention a variable is read once per function: rewriting one variable
 renames only that variable and adds phi nodes of it only, so no other variable's blocks change.
-The result is the same IR, statement for statement; tests/tracer/test_kernel_variants.py checks
-every feature's image against images rendered before this change, bit for bit.
+The result is the same IR, statement for statement (tests/tracer/test_inlining.py compares the
+two on the kernels' functions); tests/tracer/test_kernel_variants.py checks every feature's
+image against images rendered before this change, bit for bit.
 
 Checked against Numba 0.68.1: where a Numba release names what is used here otherwise,
 ``install`` leaves Numba as it is (slower compiles, same code) and tests/tracer/test_inlining.py
