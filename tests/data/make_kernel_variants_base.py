@@ -7,7 +7,8 @@ test_kernel_variants.py.
 It was rendered by the commit before the kernels' compile split (f38ae00, every helper inlined
 at Numba IR level), so the test showed that compiling helpers once and sharing them between
 variants changes no bit; and again when the kernels' fused multiply-adds became explicit
-(kernels.vec.fma), which changed last bits on purpose. Rerun it only when the images change on
+(kernels.vec.fma), and when the samplers' azimuths moved to kernels.trig: both changed last
+bits on purpose. Rerun it only when the images change on
 purpose, with an empty kernel cache (PAINTFARM_CACHE_DIR), so each scene's own variant renders. With --only NAME[,NAME] it renders those cases
 and keeps the file's other images (cases added later were rendered at f38ae00 the same way).
 """

@@ -2,8 +2,8 @@
 (tests/data/kernel_variants_base.npz, written by tests/data/make_kernel_variants_base.py), so a
 change that moves a bit shows. They were first rendered by the commit before the kernels'
 compile split (every helper inlined at Numba IR level), which the split matched bit for bit, and
-rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma), which
-moved the last bits of every image on purpose. Triangles trace
+rendered again when the kernels' fused multiply-adds became explicit (kernels.vec.fma) and when
+the samplers' azimuths moved to kernels.trig, which moved the last bits of every image on purpose. Triangles trace
 through the float64 BVH here (backend="bvh"), the backend those images were made with; Embree's
 renders of the same cases are compared to them too. Each distinct feature set is a compile of
 its own (20-85 s): the default run compares the room's own variant, which the session compiles

@@ -131,8 +131,9 @@ def no_triangles_cases():
     light sample onto one dimension pair, which changes Halton's NEE images by design: the file
     was rendered again right after that merge (halton, whose default it was at 6bd3630), so it
     keeps guarding sphere scenes against unintended change. It was rendered again when the
-    kernels' fused multiply-adds became explicit (kernels.vec.fma), which moved last bits on
-    purpose."""
+    kernels' fused multiply-adds became explicit (kernels.vec.fma), and again when the samplers'
+    azimuths moved from libm's cos and sin to kernels.trig: both moved last bits on purpose
+    (the trig change by at most 4e-14 of a pixel's value)."""
     base = np.load(DATA / "no_triangles_base.npz")
     for key in base.files:
         name, integrator = key.split(":")

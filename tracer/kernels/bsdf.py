@@ -6,9 +6,9 @@ import math
 
 from . import codes
 from .jit import kernel
+from .trig import cos_sin_turns
 from .vec import dot, from_local, madd, orthonormal_basis, scale
 
-TWO_PI = 2.0 * math.pi
 INV_PI = 1.0 / math.pi
 INV_TWO_PI = 1.0 / (2.0 * math.pi)
 
@@ -21,14 +21,14 @@ def sample_diffuse(n, u1, u2, mode):
     f cos / pdf = 2 albedo cos.
     """
     u, v = orthonormal_basis(n)
-    phi = TWO_PI * u2
+    c, s = cos_sin_turns(u2)
     if mode == codes.DIFFUSE_COSINE:
         r = math.sqrt(u1)
         z = math.sqrt(max(0.0, 1.0 - u1))
-        return from_local(u, v, n, r * math.cos(phi), r * math.sin(phi), z), 1.0, z * INV_PI, z
+        return from_local(u, v, n, r * c, r * s, z), 1.0, z * INV_PI, z
     z = u1
     r = math.sqrt(max(0.0, 1.0 - z * z))
-    return from_local(u, v, n, r * math.cos(phi), r * math.sin(phi), z), 2.0 * z, INV_TWO_PI, z
+    return from_local(u, v, n, r * c, r * s, z), 2.0 * z, INV_TWO_PI, z
 
 
 @kernel

@@ -11,6 +11,7 @@ import math
 
 from .codes import STACK_SLOT
 from .jit import kernel, shared_kernel
+from .trig import cos_sin_turns
 
 #: Where the environment's arrays lie in the kernels' geometry (after with_stack's stack); one
 #: name each: a tuple index must be a constant, and Numba folds a global, not a sum.
@@ -21,7 +22,6 @@ ENV_ROW_COS = STACK_SLOT + 4
 ENV_COL_CDF = STACK_SLOT + 5
 ENV_CELL_PDF = STACK_SLOT + 6
 
-TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / (2.0 * math.pi)
 INV_PI = 1.0 / math.pi
 
@@ -123,6 +123,6 @@ def env_sample(frame, row_cdf, row_cos, col_cdf, cell_pdf, u1, u2):
     fv = min(max(fv, 0.0), 1.0)
     cos_t = row_cos[r] + (row_cos[r + 1] - row_cos[r]) * fv
     sin_t = math.sqrt(max(0.0, 1.0 - cos_t * cos_t))
-    phi = TWO_PI * (c + 0.5 + fu) / w
-    local = (sin_t * math.sin(phi), cos_t, -sin_t * math.cos(phi))
+    cos_phi, sin_phi = cos_sin_turns((c + 0.5 + fu) / w)
+    local = (sin_t * sin_phi, cos_t, -sin_t * cos_phi)
     return to_world(frame, local), cell_pdf[r, c]

@@ -2,13 +2,11 @@
 point of the focal plane (at focus_distance along the view direction) that the pinhole ray
 through the same image point meets. Points on the focal plane stay sharp; a point at distance
 z images to a disk of diameter 2 a |z - f| / z on that plane (a = aperture radius)."""
-import math
 
 from . import codes
 from .jit import kernel
+from .trig import cos_sin_turns
 from .vec import madd, normalize, sub
-
-PI_4 = math.pi / 4.0
 
 
 @kernel
@@ -19,13 +17,15 @@ def concentric_disk(u1, u2):
     b = 2.0 * u2 - 1.0
     if a == 0.0 and b == 0.0:
         return 0.0, 0.0
+    # The azimuth in turns (cos_sin_turns): pi/4 (b / a) is 1/8 (b / a) of a turn.
     if abs(a) > abs(b):
         r = a
-        phi = PI_4 * (b / a)
+        turns = 0.125 * (b / a)
     else:
         r = b
-        phi = 2.0 * PI_4 - PI_4 * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
+        turns = 0.25 - 0.125 * (a / b)
+    c, s = cos_sin_turns(turns)
+    return r * c, r * s
 
 
 @kernel

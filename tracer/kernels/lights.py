@@ -2,6 +2,7 @@
 import math
 
 from .jit import kernel
+from .trig import cos_sin_turns
 from .vec import dot, from_local, orthonormal_basis, scale, sub
 
 TWO_PI = 2.0 * math.pi
@@ -34,9 +35,9 @@ def sample_cone(axis, omc, u1, u2):
     one_minus_cos = u1 * omc
     cos_t = 1.0 - one_minus_cos
     sin_t = math.sqrt(max(0.0, one_minus_cos * (2.0 - one_minus_cos)))
-    phi = TWO_PI * u2
+    c, s = cos_sin_turns(u2)
     u, v = orthonormal_basis(axis)
-    return from_local(u, v, axis, sin_t * math.cos(phi), sin_t * math.sin(phi), cos_t)
+    return from_local(u, v, axis, sin_t * c, sin_t * s, cos_t)
 
 
 @kernel

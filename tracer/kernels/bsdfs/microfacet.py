@@ -10,9 +10,9 @@ weight's variance (a reflection's weight is G1(wi, m) alone).
 import math
 
 from ..jit import kernel
+from ..trig import cos_sin_turns
 
 INV_PI = 1.0 / math.pi
-TWO_PI = 2.0 * math.pi
 
 
 @kernel
@@ -59,9 +59,9 @@ def sample_visible_normal(alpha, wo, u1, u2):
     t2x, t2y, t2z = vy * t1z - vz * t1y, vz * t1x - vx * t1z, vx * t1y - vy * t1x
     # A point on the disk, its upper half squeezed toward the part of the hemisphere wo sees.
     r = math.sqrt(u1)
-    phi = TWO_PI * u2
-    p1 = r * math.cos(phi)
-    p2 = r * math.sin(phi)
+    c, s = cos_sin_turns(u2)
+    p1 = r * c
+    p2 = r * s
     s = 0.5 * (1.0 + vz)
     p2 = (1.0 - s) * math.sqrt(max(0.0, 1.0 - p1 * p1)) + s * p2
     p3 = math.sqrt(max(0.0, 1.0 - p1 * p1 - p2 * p2))
