@@ -95,7 +95,7 @@ def _branchy(n_blocks: int = 40):
 
 FUNCTIONS = {"trace_tile": integrator.trace_tile.py_func,
              "light_sample": integrator.light_sample.py_func,
-             "closest_hit": integrator.closest_hit.py_func, "branchy": _branchy()}
+             "closest_hit_begin": integrator.closest_hit_begin.py_func, "branchy": _branchy()}
 
 
 def _statements(blocks):

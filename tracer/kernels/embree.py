@@ -23,6 +23,7 @@ the surface the ray leaves, or behind its origin in float64, is searched past.
 """
 import math
 
+import numpy as np
 from llvmlite import ir
 from numba import carray, types
 from numba.extending import intrinsic
@@ -91,6 +92,21 @@ store_u32 = _store(ir.IntType(32), types.uint32)
 load_f32 = _load(ir.FloatType(), types.float32)
 load_u32 = _load(ir.IntType(32), types.uint32)
 load_i64 = _load(ir.IntType(64), types.int64)
+
+
+@intrinsic
+def prefetch(typingctx, addr):
+    """Start loading the cache line at addr (llvm.prefetch: a read, kept in every cache level),
+    without waiting for it; a hint, so an address outside memory does not fault."""
+    sig = types.void(addr)
+
+    def codegen(context, builder, signature, args):
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = builder.module.declare_intrinsic(
+            "llvm.prefetch", [i8p], ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]))
+        builder.call(fn, [builder.inttoptr(args[0], i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+    return sig, codegen
 
 
 @kernel
@@ -179,39 +195,94 @@ def leaving_tnear(ns, nt, leaving, t0, extent):
 def embree_closest(geometry, o, d, leaving, t_max):
     """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
     on the original coordinates."""
+    prim, t32 = embree_first(geometry, o, d, leaving, t_max)
+    return embree_resolve(geometry, o, d, leaving, t_max, prim, t32)
+
+
+@kernel
+def embree_first(geometry, o, d, leaving, t_max):
+    """embree_closest's first half: Embree's first answer, (its primitive or -1, its float32
+    distance), with that primitive's row of triangles already on its way into the cache.
+    embree_resolve checks it in float64 and reads that row: work the caller does in between
+    (the kernel traces the last vertex's shadow ray there) hides the row's memory latency, which
+    on a 1M-triangle mesh was a tenth of the kernel's time (perf)."""
     tris = geometry[6]
-    return embree_closest_in(tris.ctypes.data, tris.shape[0], tris.shape[1],
+    return embree_first_in(tris.ctypes.data, tris.shape[0], tris.shape[1],
+                           geometry[15].ctypes.data, geometry[16].ctypes.data,
+                           rayhit_address(geometry[STACK_SLOT]), geometry[0].shape[0],
+                           o, d, leaving, t_max)
+
+
+@kernel
+def embree_resolve(geometry, o, d, leaving, t_max, prim, t32):
+    """embree_closest's second half: (t, object id) from embree_first's answer."""
+    if prim < 0:
+        return INF, -1
+    tris = geometry[6]
+    return embree_resolve_in(tris.ctypes.data, tris.shape[0], tris.shape[1],
                              geometry[15].ctypes.data, geometry[16].ctypes.data,
                              rayhit_address(geometry[STACK_SLOT]), geometry[0].shape[0],
-                             o, d, leaving, t_max)
+                             o, d, leaving, t_max, prim, t32)
+
+
+@kernel
+def query_span(fr, ns, nt, o, d, leaving, t_max):
+    """(origin in the rebased frame, where the ray enters the triangles' box, tnear, tfar, the
+    extent) of a ray's Embree query; the box's entry is past its exit when the ray misses it."""
+    r, t0, t1 = clip(fr, o, d, t_max)
+    extent = fr[FRAME_EXTENT]
+    tnear = leaving_tnear(ns, nt, leaving, t0, extent)
+    return r, t0, t1, tnear, (t1 - t0) + C.EMBREE_TNEAR_REL * extent, extent
 
 
 @shared_kernel
-def embree_closest_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving, t_max):
-    """embree_closest on the memory it reads. Called, not inlined: it is the same code in every
+def embree_first_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving, t_max):
+    """embree_first on the memory it reads. Called, not inlined: it is the same code in every
     kernel variant with triangles, so it compiles once (and is cached) instead of once per
     variant and call site. It takes addresses and sizes, not arrays: an array argument costs
     an atomic reference count increment and decrement on each side of every call, which on a
     1k-triangle mesh scene was 43% of the kernel's time (perf); the views made here from the
     addresses hold no reference. The caller's arrays outlive the call (the scene holds them)
     and are C-contiguous (compile_scene makes them so, and the kernels' signatures say 'C')."""
+    fr = carray(f64_pointer(fr_at), FRAME_SIZE)
+    r, t0, t1, tnear, tfar, _ = query_span(fr, ns, nt, o, d, leaving, t_max)
+    if not t0 <= t1:
+        return -1, 0.0
+    write_ray(ray, r, d, t0, tnear, tfar)
+    call_embree(handle(handles_at, HANDLE_INTERSECT), handle(handles_at, HANDLE_SCENE), ray)
+    if load_u32(ray + GEOM_ID) == INVALID_ID:
+        return -1, 0.0
+    prim = np.int64(load_u32(ray + PRIM_ID))
+    # The row's first, middle and last byte: every cache line it spans (a row is 9 float64).
+    at = tris_at + 8 * row * prim
+    prefetch(at)
+    prefetch(at + 4 * row)
+    prefetch(at + 8 * row - 1)
+    return prim, np.float64(load_f32(ray + TFAR))
+
+
+@shared_kernel
+def embree_resolve_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving, t_max, prim,
+                      t32):
+    """embree_resolve on the memory it reads; called, as embree_first_in. The distance on the
+    primitive Embree found, again in float64 (the watertight test, or where float32 and float64
+    disagree about an edge the ray grazes, the distance to the triangle's plane: the neighbour
+    across the edge lies in it to rounding); past the surface the ray leaves, or a hit float64
+    puts behind the origin, Embree is asked again (EMBREE_MAX_RETRIES times at most, counting
+    embree_first_in's query)."""
     tris = carray(f64_pointer(tris_at), (nt, row))
     fr = carray(f64_pointer(fr_at), FRAME_SIZE)
-    r, t0, t1 = clip(fr, o, d, t_max)
-    if not t0 <= t1:
-        return INF, -1
-    extent = fr[FRAME_EXTENT]
-    tnear = leaving_tnear(ns, nt, leaving, t0, extent)
-    tfar = (t1 - t0) + C.EMBREE_TNEAR_REL * extent
+    r, t0, _, tnear, tfar, extent = query_span(fr, ns, nt, o, d, leaving, t_max)
     frame = ray_frame(d)
     scene, intersect = handle(handles_at, HANDLE_SCENE), handle(handles_at, HANDLE_INTERSECT)
-    for _ in range(C.EMBREE_MAX_RETRIES + 1):
-        write_ray(ray, r, d, t0, tnear, tfar)
-        call_embree(intersect, scene, ray)
-        if load_u32(ray + GEOM_ID) == INVALID_ID:
-            return INF, -1
-        prim = load_u32(ray + PRIM_ID)
-        t32 = load_f32(ray + TFAR)
+    for attempt in range(C.EMBREE_MAX_RETRIES + 1):
+        if attempt > 0:
+            write_ray(ray, r, d, t0, tnear, tfar)
+            call_embree(intersect, scene, ray)
+            if load_u32(ray + GEOM_ID) == INVALID_ID:
+                return INF, -1
+            prim = np.int64(load_u32(ray + PRIM_ID))
+            t32 = np.float64(load_f32(ray + TFAR))
         pid = ns + prim
         if pid != leaving:
             t = triangle_distance(tris, prim, o, frame)

@@ -40,7 +40,7 @@ from .lens import thin_lens_ray
 from .jit import kernel
 from .borrow import borrowed, keep_alive
 from .bvh import bvh_closest, with_stack
-from .embree import embree_closest, embree_occluded
+from .embree import embree_first, embree_occluded, embree_resolve
 from .lights import choose_light, cone_pdf, sample_cone, sphere_cone, triangle_light_pdf
 from .sampling import pixel_key, sample_dim, sample_key, sample_pair
 from .shapes import plane_distance, sphere_distance
@@ -109,6 +109,16 @@ def closest_hit(geometry, o, d, leaving, inward):
     at any scale. With Embree (HAS_EMBREE) triangles are its: kernels.embree says how it keeps
     float64's answer.
     """
+    t_best, hit, prim, t32 = closest_hit_begin(geometry, o, d, leaving, inward)
+    return closest_hit_end(geometry, o, d, leaving, t_best, hit, prim, t32)
+
+
+@kernel
+def closest_hit_begin(geometry, o, d, leaving, inward):
+    """closest_hit up to Embree's first answer: (t, id) of the closest sphere, plane or (without
+    Embree) triangle, and Embree's (primitive, float32 distance) not yet checked in float64
+    (kernels.embree.embree_first); closest_hit_end finishes. What a caller does in between
+    overlaps the memory latency of the check's triangle row."""
     spheres, planes, tris = geometry[0], geometry[3], geometry[6]
     ns = spheres.shape[0]
     nt = tris.shape[0]
@@ -141,8 +151,18 @@ def closest_hit(geometry, o, d, leaving, inward):
             if t < t_best:
                 t_best = t
                 hit = ns + nt + j
+    prim, t32 = -1, 0.0
     if HAS_EMBREE and use_embree:
-        t, k = embree_closest(geometry, o, d, leaving, t_best)
+        prim, t32 = embree_first(geometry, o, d, leaving, t_best)
+    return t_best, hit, prim, t32
+
+
+@kernel
+def closest_hit_end(geometry, o, d, leaving, t_best, hit, prim, t32):
+    """closest_hit from closest_hit_begin's answer."""
+    _, use_embree = traced_by(geometry)
+    if HAS_EMBREE and use_embree:
+        t, k = embree_resolve(geometry, o, d, leaving, t_best, prim, t32)
         if t < t_best or (t == t_best and k < hit):
             t_best = t
             hit = k
@@ -433,26 +453,52 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                 # glass the throughput drops by 1/n^2 only to come back on the way out (pbrt-v4's
                 # etaScale).
                 eta_scale = 1.0
-                for depth in range(iparams[codes.I_MAX_DEPTH]):
+                # A vertex's shadow ray is traced after the next ray's Embree query, while the
+                # row of the triangle that query found loads (closest_hit_begin): the same
+                # answer and the same order of sums as tracing it at once. Its arguments wait
+                # here; one more turn of the loop than the path's depth traces the last one.
+                nee_pending = False
+                nee_o = o
+                nee_wi = d
+                nee_leaving = leaving
+                nee_inward = inward
+                nee_light = leaving
+                nee_throughput = throughput
+                nee_direct = radiance
+                max_depth = iparams[codes.I_MAX_DEPTH]
+                stop = False
+                for depth in range(max_depth + 1):
                     dim = C.DIM_FIRST_BOUNCE + depth * C.DIMS_PER_BOUNCE
+                    stop = stop or depth == max_depth
 
                     # Possibly terminate the path with Russian roulette.
-                    if depth >= rr_start:
+                    if not stop and depth >= rr_start:
                         u = sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_ROULETTE)
                         if rr_mode == codes.ROULETTE_FIXED:
                             if u < rr_stop:
-                                break
-                            throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
+                                stop = True
+                            else:
+                                throughput = scale(throughput, 1.0 / (1.0 - rr_stop))
                         else:
                             q = min(1.0, max_component(throughput) * eta_scale)
                             if u >= q:
-                                break
-                            throughput = scale(throughput, 1.0 / q)
+                                stop = True
+                            else:
+                                throughput = scale(throughput, 1.0 / q)
 
                     # Find the closest surface; a ray that leaves the scene carries nothing but
                     # the environment's radiance, weighted against its light sample.
-                    rays += 1
-                    t, hit = closest_hit(geometry, o, d, leaving, inward)
+                    if not stop:
+                        rays += 1
+                        t, hit, prim, t32 = closest_hit_begin(geometry, o, d, leaving, inward)
+                    if nee_pending:
+                        nee_pending = False
+                        if light_visible(geometry, nee_o, nee_wi, nee_leaving, nee_inward,
+                                         nee_light):
+                            radiance = mul_add(nee_throughput, nee_direct, radiance)
+                    if stop:
+                        break
+                    t, hit = closest_hit_end(geometry, o, d, leaving, t, hit, prim, t32)
                     if hit < 0:
                         if HAS_ENVIRONMENT and use_env:
                             sky = env_radiance(geometry[ENV_FRAME], geometry[ENV_TEXELS], d[0],
@@ -548,8 +594,9 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                             lu, lv, mk, alpha, eta_c, k_c, wo, eta_rel, by_power)
                         if lit:
                             rays += 1
-                            if light_visible(geometry, o_light, wi, hit, not entering, light):
-                                radiance = mul_add(throughput, direct, radiance)
+                            nee_pending = True
+                            nee_o, nee_wi, nee_leaving, nee_inward = o_light, wi, hit, not entering
+                            nee_light, nee_throughput, nee_direct = light, throughput, direct
                     if HAS_DIFFUSE and mk == codes.MAT_DIFFUSE:
                         albedo = refl
                         o = spawn(p, nf, t, nf)
@@ -602,7 +649,7 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
 
                     # End paths that can carry nothing more: exact, every later term would be 0.
                     if max_component(throughput) <= 0.0:
-                        break
+                        stop = True
                     leaving = hit
                     inward = dot(d, n) < 0.0
 
