@@ -424,6 +424,12 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
     rr_start = iparams[codes.I_RR_START]
     rr_stop = fparams[codes.P_RR_STOP]
     use_nee, use_lens, use_env, by_power = scene_uses(iparams)
+    # How many lights next-event estimation chooses among (as light_sample chooses): with one,
+    # the choice needs no sample, and skipping the sampler's call changes no bit.
+    if (HAS_TRIANGLE_LIGHTS or HAS_ENVIRONMENT) and by_power:
+        light_choices = geometry[9].shape[0]
+    else:
+        light_choices = geometry[5].shape[0]
     ns = spheres.shape[0]
     rays = 0
     invalid = 0
@@ -588,10 +594,13 @@ def trace_tile(fparams, iparams, geometry, materials, x0, y0, w, h, sample_start
                             or (glossy and alpha != 0.0)):
                         o_light = spawn(p, nf, t, nf)
                         lu, lv = sample_pair(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_U)
+                        u_choice = 0.5
+                        if light_choices > 1:
+                            u_choice = sample_dim(sampler, pix_key, smp_key, s,
+                                                  dim + C.DIM_LIGHT_CHOICE)
                         wi, light, direct, lit = light_sample(
-                            geometry, emissions, o_light, nf, refl, dmode,
-                            sample_dim(sampler, pix_key, smp_key, s, dim + C.DIM_LIGHT_CHOICE),
-                            lu, lv, mk, alpha, eta_c, k_c, wo, eta_rel, by_power)
+                            geometry, emissions, o_light, nf, refl, dmode, u_choice, lu, lv, mk,
+                            alpha, eta_c, k_c, wo, eta_rel, by_power)
                         if lit:
                             rays += 1
                             nee_pending = True
