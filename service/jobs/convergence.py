@@ -1,12 +1,14 @@
 """`paintfarm convergence`: error against run time, per configuration, on a worker pool.
 
 Each configuration renders the scene progressively (1, 2, 4, ... spp) until a time budget; after
-every pass we record the wall time spent rendering, the true relMSE against the reference (less
-the reference's own variance, when given) and the film's own estimate. relMSE x seconds is
+every pass we record the wall time spent rendering, and after the render, on a copy of that
+pass's film, the true relMSE against the reference (less the reference's own variance, when
+given) and the film's own estimate. relMSE x seconds is
 constant for an unbiased renderer once it converges (error ~ 1/spp, time ~ spp): lower is better.
 """
 from __future__ import annotations
 
+import copy
 import csv
 import os
 import platform
@@ -71,15 +73,21 @@ def run(scene_path: str | None, reference: str, reference_variance: str | None, 
             warm_pool(pool, compiled)
             independent = scene.render.independent_samples
             curve = Curve(name)
+            # The film after each pass, measured once the render is over: measured at once, in
+            # this process, the errors took 25 ms a pass at 256x256 from the cores the workers
+            # render on, and the run's time counted them (a copy takes 2 ms; one per pass, at
+            # most len(pass_schedule(max_spp)) of them).
+            landed = []
 
-            def on_pass(film, elapsed, curve=curve, independent=independent) -> bool:
-                img = film.image()
-                curve.points.append((elapsed, film.spp_done, relmse(img, ref, ref_var),
-                                     film.estimated_relmse(independent)))
+            def on_pass(film, elapsed, landed=landed) -> bool:
+                landed.append((elapsed, copy.deepcopy(film)))
                 return elapsed >= seconds
 
             render_progressive(compiled, pool, tile_size, pass_schedule(max_spp), on_pass=on_pass,
                                independent_samples=independent, **options)
+            for elapsed, film in landed:
+                curve.points.append((elapsed, film.spp_done, relmse(film.image(), ref, ref_var),
+                                     film.estimated_relmse(independent)))
             curves.append(curve)
             s, spp, err, est = curve.final
             print(f"{name:36s} {spp:6d} spp {s:7.2f} s  relMSE {err:.4g}  x s = {err * s:.4g}  "
