@@ -192,17 +192,10 @@ def leaving_tnear(ns, nt, leaving, t0, extent):
 
 
 @kernel
-def embree_closest(geometry, o, d, leaving, t_max):
-    """(t, object id) of the closest triangle hit before t_max, (inf, -1) if none. t is float64,
-    on the original coordinates."""
-    prim, t32 = embree_first(geometry, o, d, leaving, t_max)
-    return embree_resolve(geometry, o, d, leaving, t_max, prim, t32)
-
-
-@kernel
 def embree_first(geometry, o, d, leaving, t_max):
-    """embree_closest's first half: Embree's first answer, (its primitive or -1, its float32
-    distance), with that primitive's row of triangles already on its way into the cache.
+    """The first half of the closest triangle hit before t_max (integrator.closest_hit_begin):
+    Embree's first answer, (its primitive or -1, its float32 distance), with that primitive's
+    row of triangles already on its way into the cache.
     embree_resolve checks it in float64 and reads that row: work the caller does in between
     (the kernel traces the last vertex's shadow ray there) hides the row's memory latency, which
     on a 1M-triangle mesh was a tenth of the kernel's time (perf)."""
@@ -215,7 +208,8 @@ def embree_first(geometry, o, d, leaving, t_max):
 
 @kernel
 def embree_resolve(geometry, o, d, leaving, t_max, prim, t32):
-    """embree_closest's second half: (t, object id) from embree_first's answer."""
+    """The second half (integrator.closest_hit_end): (t, object id) of the closest triangle hit
+    from embree_first's answer, (inf, -1) if none; t is float64, on the original coordinates."""
     if prim < 0:
         return INF, -1
     tris = geometry[6]
@@ -265,41 +259,53 @@ def embree_first_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving,
 def embree_resolve_in(tris_at, nt, row, fr_at, handles_at, ray, ns, o, d, leaving, t_max, prim,
                       t32):
     """embree_resolve on the memory it reads; called, as embree_first_in. The distance on the
-    primitive Embree found, again in float64 (the watertight test, or where float32 and float64
-    disagree about an edge the ray grazes, the distance to the triangle's plane: the neighbour
-    across the edge lies in it to rounding); past the surface the ray leaves, or a hit float64
-    puts behind the origin, Embree is asked again (EMBREE_MAX_RETRIES times at most, counting
-    embree_first_in's query)."""
+    primitive Embree found, again in float64 (float64_hit); past the surface the ray leaves, or
+    a hit float64 puts behind the origin, Embree is asked again, EMBREE_MAX_RETRIES times at
+    most."""
     tris = carray(f64_pointer(tris_at), (nt, row))
     fr = carray(f64_pointer(fr_at), FRAME_SIZE)
-    r, t0, _, tnear, tfar, extent = query_span(fr, ns, nt, o, d, leaving, t_max)
     frame = ray_frame(d)
+    t = float64_hit(tris, prim, o, d, frame, ns, leaving)
+    if t < INF:
+        return t, ns + prim
+    # The surface the ray leaves, or a hit float64 puts behind the origin: look beyond it, on
+    # the same span (computed again only for such a ray).
+    r, t0, _, _, tfar, extent = query_span(fr, ns, nt, o, d, leaving, t_max)
     scene, intersect = handle(handles_at, HANDLE_SCENE), handle(handles_at, HANDLE_INTERSECT)
-    for attempt in range(C.EMBREE_MAX_RETRIES + 1):
-        if attempt > 0:
-            write_ray(ray, r, d, t0, tnear, tfar)
-            call_embree(intersect, scene, ray)
-            if load_u32(ray + GEOM_ID) == INVALID_ID:
-                return INF, -1
-            prim = np.int64(load_u32(ray + PRIM_ID))
-            t32 = np.float64(load_f32(ray + TFAR))
-        pid = ns + prim
-        if pid != leaving:
-            t = triangle_distance(tris, prim, o, frame)
-            if t == INF:
-                t = plane_t(tris, prim, o, d)
-            if t > 0.0 and t < INF:
-                return t, pid
-        # The surface the ray leaves, or a hit float64 puts behind the origin: look beyond it.
-        tnear = t32 + C.EMBREE_TNEAR_REL * extent
+    for _ in range(C.EMBREE_MAX_RETRIES):
+        write_ray(ray, r, d, t0, t32 + C.EMBREE_TNEAR_REL * extent, tfar)
+        call_embree(intersect, scene, ray)
+        if load_u32(ray + GEOM_ID) == INVALID_ID:
+            return INF, -1
+        prim = np.int64(load_u32(ray + PRIM_ID))
+        t32 = np.float64(load_f32(ray + TFAR))
+        t = float64_hit(tris, prim, o, d, frame, ns, leaving)
+        if t < INF:
+            return t, ns + prim
     return INF, -1
+
+
+@kernel
+def float64_hit(tris, prim, o, d, frame, ns, leaving):
+    """t > 0 where the ray meets Embree's primitive prim in float64 (the watertight test, or
+    where float32 and float64 round an edge the ray grazes to different sides, the distance to
+    the triangle's plane: the neighbour across the edge lies in it to rounding); inf for the
+    surface the ray leaves or a hit behind the origin."""
+    if ns + prim == leaving:
+        return INF
+    t = triangle_distance(tris, prim, o, frame)
+    if t == INF:
+        t = plane_t(tris, prim, o, d)
+    if t > 0.0 and t < INF:
+        return t
+    return INF
 
 
 @kernel
 def embree_occluded(geometry, o, d, leaving, t_max):
     """Does a triangle lie on the ray before t_max, short of it by Embree's rounding (so the
     target itself, at t_max, does not count)? Starts past the surface the ray leaves as
-    embree_closest does."""
+    embree_first does."""
     return embree_occluded_in(geometry[15].ctypes.data, geometry[16].ctypes.data,
                               rayhit_address(geometry[STACK_SLOT]), geometry[0].shape[0],
                               geometry[6].shape[0], o, d, leaving, t_max)
@@ -307,13 +313,11 @@ def embree_occluded(geometry, o, d, leaving, t_max):
 
 @shared_kernel
 def embree_occluded_in(fr_at, handles_at, ray, ns, nt, o, d, leaving, t_max):
-    """embree_occluded on the memory it reads; called, as embree_closest_in."""
+    """embree_occluded on the memory it reads; called, as embree_first_in."""
     fr = carray(f64_pointer(fr_at), FRAME_SIZE)
-    r, t0, t1 = clip(fr, o, d, t_max)
+    r, t0, t1, tnear, _, extent = query_span(fr, ns, nt, o, d, leaving, t_max)
     if not t0 <= t1:
         return False
-    extent = fr[FRAME_EXTENT]
-    tnear = leaving_tnear(ns, nt, leaving, t0, extent)
     tfar = (t1 - t0) - C.EMBREE_TNEAR_REL * extent
     if not tfar > tnear:
         return False
